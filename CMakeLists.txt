@@ -1,0 +1,61 @@
+cmake_minimum_required(VERSION 3.25)
+project(robustcap VERSION 0.1.0 LANGUAGES CXX)
+
+# Release by default: the estimator's speed is part of the product.
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+
+option(ROBUSTCAP_BUILD_TESTS "Build the GoogleTest suites" ${PROJECT_IS_TOP_LEVEL})
+option(ROBUSTCAP_BUILD_BENCH "Build the Google Benchmark targets" ${PROJECT_IS_TOP_LEVEL})
+option(ROBUSTCAP_BUILD_TRAIN "Build the libtorch trainer (robustcap train)" ON)
+
+find_program(CCACHE_PROGRAM ccache)
+if(CCACHE_PROGRAM)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
+endif()
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
+find_package(Threads REQUIRED)
+
+include(RobustcapLayer)
+
+# Layers, lowest first. A layer links only the layers below it (see docs/architecture.md).
+robustcap_add_layer(base)
+robustcap_add_layer(math DEPS base)
+robustcap_add_layer(io DEPS math PRIVATE_DEPS PkgConfig::LIBZIP)
+robustcap_add_layer(body DEPS io)
+robustcap_add_layer(motion DEPS body)
+robustcap_add_layer(synth DEPS motion)
+robustcap_add_layer(nn DEPS io)
+robustcap_add_layer(fusion DEPS nn body)
+robustcap_add_layer(eval DEPS fusion synth)
+robustcap_add_layer(live DEPS eval)
+
+add_library(robustcap_core INTERFACE)
+target_link_libraries(robustcap_core INTERFACE robustcap::live)
+add_library(robustcap::core ALIAS robustcap_core)
+
+if(ROBUSTCAP_BUILD_TRAIN)
+  add_subdirectory(src/train)
+endif()
+
+add_subdirectory(apps/robustcap)
+
+if(ROBUSTCAP_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(ROBUSTCAP_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,11 @@
+find_package(benchmark REQUIRED)
+
+# Every bench_*.cpp is one Google Benchmark target; run them all with `scripts/bench.sh`.
+file(GLOB bench_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
+foreach(source IN LISTS bench_sources)
+  get_filename_component(name ${source} NAME_WE)
+  add_executable(${name} ${source})
+  target_link_libraries(${name} PRIVATE robustcap::core benchmark::benchmark)
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/src)
+  target_compile_definitions(${name} PRIVATE ROBUSTCAP_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
+endforeach()

@@ -1,0 +1,63 @@
+# robustcap_add_layer(NAME [DEPS layer...] [PRIVATE_DEPS target...])
+#
+# One static library per layer, built from src/NAME/*.cpp, exported as robustcap::NAME. Public
+# headers live in include/robustcap/NAME/. DEPS are the lower layers this one may include.
+function(robustcap_add_layer name)
+  cmake_parse_arguments(ARG "" "" "DEPS;PRIVATE_DEPS" ${ARGN})
+  file(GLOB sources CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/${name}/*.cpp)
+  set(target robustcap_${name})
+  if(sources)
+    add_library(${target} STATIC ${sources})
+    set(scope PUBLIC)
+  else()
+    add_library(${target} INTERFACE)
+    set(scope INTERFACE)
+  endif()
+  add_library(robustcap::${name} ALIAS ${target})
+  target_include_directories(${target} ${scope} ${PROJECT_SOURCE_DIR}/include)
+  target_link_libraries(${target} ${scope} Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads)
+  foreach(dep IN LISTS ARG_DEPS)
+    target_link_libraries(${target} ${scope} robustcap::${dep})
+  endforeach()
+  if(sources)
+    target_include_directories(${target} PRIVATE ${PROJECT_SOURCE_DIR}/src)
+    target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wno-deprecated-copy)
+    if(ARG_PRIVATE_DEPS)
+      target_link_libraries(${target} PRIVATE ${ARG_PRIVATE_DEPS})
+    endif()
+  elseif(ARG_PRIVATE_DEPS)
+    target_link_libraries(${target} INTERFACE ${ARG_PRIVATE_DEPS})
+  endif()
+endfunction()
+
+# robustcap_add_test_suite(LAYER [LABELS label...] [DEPS target...])
+#
+# One GoogleTest executable per layer from tests/LAYER/*_test.cpp, discovered into CTest with the
+# layer name and the given labels. The data directory comes from CMake, never a typed path.
+function(robustcap_add_test_suite layer)
+  cmake_parse_arguments(ARG "" "" "LABELS;DEPS" ${ARGN})
+  file(GLOB sources CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/${layer}/*_test.cpp)
+  if(NOT sources)
+    return()
+  endif()
+  set(target ${layer}_tests)
+  add_executable(${target} ${sources})
+  if(TARGET robustcap::${layer})
+    set(layer_lib robustcap::${layer})
+  else()
+    set(layer_lib robustcap::core)
+  endif()
+  target_link_libraries(${target} PRIVATE ${layer_lib} GTest::gtest_main GTest::gmock ${ARG_DEPS})
+  target_include_directories(${target} PRIVATE ${PROJECT_SOURCE_DIR}/tests ${PROJECT_SOURCE_DIR}/src)
+  target_compile_options(${target} PRIVATE -Wall -Wextra)
+  target_compile_definitions(${target} PRIVATE
+    ROBUSTCAP_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data"
+    ROBUSTCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    ROBUSTCAP_BINARY_DIR="${PROJECT_BINARY_DIR}"
+    ROBUSTCAP_CLI="$<TARGET_FILE:robustcap>")
+  add_dependencies(${target} robustcap)
+  gtest_discover_tests(${target}
+    TEST_PREFIX "${layer}."
+    PROPERTIES LABELS "${layer};${ARG_LABELS}"
+    DISCOVERY_TIMEOUT 60)
+endfunction()

@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# Sets up robustcap on Debian 12: installs the Debian packages it needs (only those missing),
+# then configures and builds in ./build. Safe to run again: a second run only rebuilds what changed.
+#
+#   scripts/setup.sh            # install + build
+#   ROBUSTCAP_BUILD_DIR=dir scripts/setup.sh
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+packages=(
+  build-essential cmake ninja-build ccache pkg-config git
+  libeigen3-dev libcli11-dev nlohmann-json3-dev libzip-dev zlib1g-dev
+  libgtest-dev libgmock-dev libbenchmark-dev
+  libtorch-dev libopenblas0-openmp
+  python3 python3-numpy python3-torch
+)
+
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if ((${#missing[@]})); then
+  echo "setup: installing ${missing[*]}"
+  sudo=""
+  [[ $(id -u) -ne 0 ]] && sudo="sudo"
+  export DEBIAN_FRONTEND=noninteractive
+  # A fresh machine has no package lists yet; refresh them when they are missing or a week old.
+  if [[ -z $(find /var/lib/apt/lists -maxdepth 1 -name '*Packages*' -mtime -7 2>/dev/null | head -1) ]]; then
+    $sudo apt-get update -qq
+  fi
+  if ! $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}"; then
+    $sudo apt-get update -qq
+    $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}"
+  fi
+fi
+
+build_dir=${ROBUSTCAP_BUILD_DIR:-build}
+jobs=${ROBUSTCAP_JOBS:-$(nproc)}
+if [[ ! -f $build_dir/build.ninja ]]; then
+  cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Release
+fi
+cmake --build "$build_dir" -j "$jobs"
+echo "setup: built in $build_dir"

@@ -1,0 +1,18 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# One suite per layer; a layer's tests may use the layers below it.
+robustcap_add_test_suite(base  LABELS unit)
+robustcap_add_test_suite(math  LABELS unit)
+robustcap_add_test_suite(io    LABELS unit)
+robustcap_add_test_suite(body  LABELS unit)
+robustcap_add_test_suite(motion LABELS unit)
+robustcap_add_test_suite(synth LABELS unit)
+robustcap_add_test_suite(nn    LABELS unit)
+robustcap_add_test_suite(fusion LABELS integration)
+robustcap_add_test_suite(eval  LABELS unit)
+robustcap_add_test_suite(live  LABELS integration)
+robustcap_add_test_suite(cli   LABELS integration DEPS robustcap::core)
+if(ROBUSTCAP_BUILD_TRAIN AND TARGET robustcap_train)
+  robustcap_add_test_suite(train LABELS slow DEPS robustcap::train)
+endif()
