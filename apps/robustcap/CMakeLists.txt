@@ -8,4 +8,6 @@ if(TARGET robustcap_train)
   target_compile_definitions(robustcap PRIVATE ROBUSTCAP_HAVE_TRAIN=1)
 endif()
 target_compile_options(robustcap PRIVATE -Wall -Wextra)
+# build/robustcap, as the README says.
+set_target_properties(robustcap PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
 target_compile_definitions(robustcap PRIVATE ROBUSTCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
