@@ -1,0 +1,148 @@
+#pragma once
+// The online estimator: the method's per-frame algorithm (spec §5.4), one instance per stream.
+//
+// Estimator holds the per-stream state (the six LSTM states, the last foot positions and root,
+// the floor samples, the feedback flag, the live-mode cache) and scratch buffers sized at
+// construction; the weights and the body are shared and must outlive it. step() never allocates
+// and never throws: a bad frame is reported by the returned Status and leaves the state untouched.
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <optional>
+
+#include "robustcap/base/status.h"
+#include "robustcap/body/body_model.h"
+#include "robustcap/body/skeleton.h"
+#include "robustcap/fusion/estimator_options.h"
+#include "robustcap/fusion/method_weights.h"
+#include "robustcap/math/rotation.h"
+
+namespace robustcap::fusion {
+
+using math::Mat3f;
+using math::Vec3f;
+
+inline constexpr int kNumBodyJoints = body::kNumJoints - 1;  // joints 1..23, what the joint nets predict
+inline constexpr int kNumFeet = 2;                          // 0 = left foot (joint 10), 1 = right (11)
+
+// One synchronised frame, everything in the camera frame (OpenCV: x right, y down, z forward).
+struct SensorFrame {
+  // 33 MediaPipe Pose landmarks: x, y on the z = 1 plane (K^-1 applied to the pixels), and the
+  // detector's visibility in [0, 1].
+  std::array<std::array<float, 3>, body::kNumLandmarks> kp2d{};
+  // Free accelerations (gravity removed), m/s^2, in IMU order (root IMU last).
+  std::array<Vec3f, body::kNumImus> acc_camera{};
+  // camera_R_bone of the bone carrying each IMU.
+  std::array<Mat3f, body::kNumImus> R_camera_bone{};
+};
+
+// Per-call flags of spec §5.3.
+struct FrameOptions {
+  // Treat this frame as the first of a sequence: the visual branch runs whatever the confidence and
+  // the root comes from rnn6 (spec §5.4 steps 5, 15).
+  bool first_frame = false;
+  // Known root position (camera frame, metres) for this frame: it overrides the estimate.
+  std::optional<Vec3f> first_tran;
+};
+
+// Which lines of the algorithm ran (the reference's br_* flags).
+struct Branches {
+  bool visual = false;             // rnn4 on the real keypoints
+  bool rnn6_first_frame = false;   // the extra first-frame rnn6 step
+  bool high = false;               // c >= conf_hi: vision joints only
+  bool lerp = false;               // conf_lo < c < conf_hi
+  bool low = false;                // c <= conf_lo: inertial joints only
+  bool feedback = false;           // rnn2 state replaced by init_net(joints)
+  bool velocity = false;           // root displacement from rnn3's velocity
+  bool footlock = false;           // root displacement from the supporting foot
+  bool tran_from_v = false;        // no previous root: t = d
+  bool visual_blend_zone = false;  // the c >= conf_hi blend block
+  bool jump = false;               // t = p_c (visual root too far)
+  bool blend = false;              // t lerped toward p_c
+  bool floor_collect_p0 = false;   // floor sample from foot 0
+  bool floor_collect_p1 = false;   // floor sample from foot 1
+  bool floor_fix_p1 = false;       // flat-floor correction with foot 1
+  bool floor_fix_p0 = false;       // flat-floor correction with foot 0
+  bool override_first_tran = false;
+  bool override_pc = false;
+  bool mesh_fk = false;            // synthetic landmarks recomputed this frame
+  bool reproj = false;             // closed-form reprojection step
+  bool vision_updater = false;     // synthetic-keypoint steps of rnn6 and rnn4
+};
+
+// The result of one frame plus the intermediates the authors' reference records, so that tests
+// can compare every stage. Fixed-size: filling it never allocates.
+struct Estimate {
+  // Output (spec §5.4 step 20).
+  std::array<Mat3f, body::kNumJoints> local_rotations{};  // joint 0: camera_R_root
+  Vec3f p_camera_root = Vec3f::Zero();                     // root (pelvis joint) position, metres
+  double confidence = 0;                                   // mean landmark confidence c
+  std::array<float, kNumFeet> contact{};                   // sigmoid(rnn8): left, right foot
+  Branches branches;
+
+  // Intermediates (valid when the corresponding stage ran this frame; see `branches`).
+  std::array<Vec3f, kNumBodyJoints> j3dr_i{};    // rnn2: joints 1..23 root-relative, root frame
+  Vec3f vr = Vec3f::Zero();                      // rnn3: root velocity / 3, root frame
+  std::array<Vec3f, kNumBodyJoints> j3dc{};      // rnn4 on real keypoints, camera frame (visual)
+  bool has_pc = false;
+  Vec3f pc = Vec3f::Zero();                      // last rnn6 output on real data, camera frame
+  double k_lerp = 0;                             // lerp weight (lerp regime)
+  std::array<Vec3f, kNumBodyJoints> j3dr{};      // fused joints fed to rnn7/rnn8, root frame
+  std::array<float, body::kNumJoints * 6> poseg6d{};  // rnn7: 24 x 6D global rotations, root frame
+  std::array<Vec3f, kNumFeet> pfoot{};           // camera-frame root-relative foot positions
+  Vec3f disp = Vec3f::Zero();                    // root displacement (step 12)
+  Vec3f tran_disp = Vec3f::Zero();               // root after step 12
+  Vec3f tran_blend = Vec3f::Zero();              // after step 13
+  Vec3f tran_floor = Vec3f::Zero();              // after step 14
+  Vec3f tran_override = Vec3f::Zero();           // after step 15
+  Vec3f tran_reproj = Vec3f::Zero();             // after step 18 (= p_camera_root)
+  std::array<Vec3f, body::kNumLandmarks> m33{};  // synthetic landmarks used this frame, camera frame
+  std::array<Vec3f, body::kNumJoints> jw{};      // joints of the mesh FK of (pose, root), camera frame
+  std::array<Vec3f, kNumBodyJoints> upd_rnn4_out{};  // rnn4 output of the vision updater
+  int floor_len = 0;                             // floor samples after the frame
+  std::array<int, kNumNets> ncalls{};            // steps of each network this frame, by Net index
+};
+
+class Estimator {
+ public:
+  // `weights` and `body` must outlive the estimator. Throws robustcap::Error(kUsage) when the
+  // options are invalid.
+  Estimator(const MethodWeights& weights, const body::BodyModel& body, EstimatorOptions options = {});
+  ~Estimator();
+  Estimator(Estimator&&) noexcept;
+  Estimator& operator=(Estimator&&) noexcept;
+  Estimator(const Estimator&) = delete;
+  Estimator& operator=(const Estimator&) = delete;
+
+  const EstimatorOptions& options() const noexcept { return options_; }
+
+  // Starts a new sequence (the original's reset_states): LSTM states zero, no previous feet or
+  // root, no floor samples, feedback armed. Like the original, the live-mode counter and cache are
+  // kept.
+  void reset() noexcept;
+  // Unit gravity ("down") in the camera frame, e.g. camera_R_world (0, -1, 0). Used as given.
+  void set_gravity(const Vec3f& camera_gravity) noexcept { camera_gravity_ = camera_gravity; }
+  const Vec3f& gravity() const noexcept { return camera_gravity_; }
+
+  // Processes one frame. On a bad frame (non-finite value, orientation not a rotation within
+  // 1e-3, confidence outside [0, 1]) returns a failure naming the array and entry, leaves the
+  // state untouched and does not write `out`.
+  Status step(const SensorFrame& frame, const FrameOptions& frame_options, Estimate& out) noexcept;
+
+  // Checks a frame without running it (what step() rejects).
+  static Status validate_frame(const SensorFrame& frame, const FrameOptions& frame_options) noexcept;
+
+  // Floor samples collected so far and whether the rnn2 feedback is still armed.
+  int floor_samples() const noexcept;
+  bool feedback_armed() const noexcept;
+
+ private:
+  struct State;
+  const MethodWeights* weights_;
+  const body::BodyModel* body_;
+  EstimatorOptions options_;
+  Vec3f camera_gravity_;
+  std::unique_ptr<State> state_;
+};
+
+}  // namespace robustcap::fusion

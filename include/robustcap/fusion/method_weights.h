@@ -1,0 +1,53 @@
+#pragma once
+// The six networks of the method (spec §3.3-3.5), loaded once and shared read-only by every
+// Estimator (many streams may use one MethodWeights).
+//
+// Tensor names are the authors' state-dict names ("rnn2.linear1.weight", ...). Widths are read from
+// the shapes (H = rnnK.rnn.weight_hh_l0 columns), never assumed, so the paper's checkpoint and
+// reduced-width test weights load alike; the input and output sizes are fixed by the method.
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <string_view>
+
+#include "robustcap/io/tensor.h"
+#include "robustcap/nn/recurrent_net.h"
+
+namespace robustcap::fusion {
+
+// The networks in the order the hidden-state list of the original keeps them.
+enum class Net : std::uint8_t { kRnn2, kRnn3, kRnn4, kRnn6, kRnn7, kRnn8 };
+inline constexpr int kNumNets = 6;
+constexpr int index(Net n) noexcept { return static_cast<int>(n); }
+// "rnn2", "rnn3", ... (the state-dict prefixes).
+std::string_view net_name(Net n) noexcept;
+// Input and output sizes of each network (spec §3.3-3.4).
+int net_input_size(Net n) noexcept;
+int net_output_size(Net n) noexcept;
+
+class MethodWeights {
+ public:
+  // Checks every tensor against spec §3.5 (names; shapes with each net's width taken from its
+  // rnn.weight_hh_l0) and throws robustcap::Error(kShape or kMissing) listing EVERY missing,
+  // extra or misshaped tensor in one message, prefixed by `source` (the file name).
+  static MethodWeights from_tensors(const io::TensorMap& tensors, std::string_view source = "weights");
+  // Reads the authors' .pt state dict or a .safetensors file, chosen by the extension.
+  static MethodWeights load(const std::filesystem::path& path);
+  // Spec §3.5 problems of `tensors` as one line each; empty when the set is valid.
+  static std::string check(const io::TensorMap& tensors);
+
+  const nn::RecurrentNet& net(Net n) const noexcept;
+  int width(Net n) const noexcept { return net(n).hidden_size(); }
+  std::int64_t parameter_count() const noexcept;
+  // Weight bytes one estimator step reads when every network is stepped once (the lower bound on
+  // the memory traffic of a step).
+  std::int64_t step_bytes() const noexcept;
+  const std::string& source() const noexcept;
+
+ private:
+  struct Impl;
+  std::shared_ptr<const Impl> impl_;
+};
+
+}  // namespace robustcap::fusion

@@ -1,0 +1,171 @@
+#include "robustcap/fusion/method_weights.h"
+
+#include <array>
+#include <set>
+#include <vector>
+
+#include "robustcap/base/error.h"
+#include "robustcap/io/safetensors.h"
+#include "robustcap/io/torch_checkpoint.h"
+
+namespace robustcap::fusion {
+namespace {
+
+constexpr std::array<Net, kNumNets> kNets = {Net::kRnn2, Net::kRnn3, Net::kRnn4, Net::kRnn6, Net::kRnn7, Net::kRnn8};
+// Spec §3.2: init_net maps the 69 joint coordinates to the (h, c) of both layers.
+constexpr int kInitNetInput = 69;
+
+struct ExpectedTensor {
+  std::string name;
+  std::vector<std::int64_t> shape;
+};
+
+// The §3.5 tensor list of one net of width H.
+std::vector<ExpectedTensor> expected_tensors(Net n, std::int64_t H) {
+  const std::string p = std::string(net_name(n)) + ".";
+  std::vector<ExpectedTensor> e;
+  for (int l = 0; l < 2; ++l) {
+    const std::string s = std::to_string(l);
+    e.push_back({p + "rnn.weight_ih_l" + s, {4 * H, H}});
+    e.push_back({p + "rnn.weight_hh_l" + s, {4 * H, H}});
+    e.push_back({p + "rnn.bias_ih_l" + s, {4 * H}});
+    e.push_back({p + "rnn.bias_hh_l" + s, {4 * H}});
+  }
+  e.push_back({p + "linear1.weight", {H, net_input_size(n)}});
+  e.push_back({p + "linear1.bias", {H}});
+  e.push_back({p + "linear2.weight", {net_output_size(n), H}});
+  e.push_back({p + "linear2.bias", {net_output_size(n)}});
+  if (n == Net::kRnn2) {
+    e.push_back({p + "init_net.0.weight", {H, kInitNetInput}});
+    e.push_back({p + "init_net.0.bias", {H}});
+    e.push_back({p + "init_net.2.weight", {2 * H, H}});
+    e.push_back({p + "init_net.2.bias", {2 * H}});
+    e.push_back({p + "init_net.4.weight", {4 * H, 2 * H}});
+    e.push_back({p + "init_net.4.bias", {4 * H}});
+  }
+  return e;
+}
+
+// The width of net n: columns of rnn.weight_hh_l0, else rows of linear1.weight; -1 if neither.
+std::int64_t width_of(const io::TensorMap& tensors, Net n) {
+  const std::string p(net_name(n));
+  if (auto it = tensors.find(p + ".rnn.weight_hh_l0"); it != tensors.end() && it->second.shape.size() == 2)
+    return it->second.shape[1];
+  if (auto it = tensors.find(p + ".linear1.weight"); it != tensors.end() && it->second.shape.size() == 2)
+    return it->second.shape[0];
+  return -1;
+}
+
+}  // namespace
+
+std::string_view net_name(Net n) noexcept {
+  switch (n) {
+    case Net::kRnn2: return "rnn2";
+    case Net::kRnn3: return "rnn3";
+    case Net::kRnn4: return "rnn4";
+    case Net::kRnn6: return "rnn6";
+    case Net::kRnn7: return "rnn7";
+    case Net::kRnn8: return "rnn8";
+  }
+  return "?";
+}
+
+int net_input_size(Net n) noexcept {
+  switch (n) {
+    case Net::kRnn2: return 72;   // a^r (18), o^r (54)
+    case Net::kRnn3: return 141;  // a^r, o^r, rnn2 joints (69)
+    case Net::kRnn4: return 171;  // a^c, o^c, normalised landmarks (99)
+    case Net::kRnn6: return 240;  // a^c, o^c, raw landmarks (99), rnn4 joints (69)
+    case Net::kRnn7: return 141;  // a^r, o^r, fused joints
+    case Net::kRnn8: return 141;
+  }
+  return 0;
+}
+
+int net_output_size(Net n) noexcept {
+  switch (n) {
+    case Net::kRnn2: return 69;   // joints 1..23, root frame
+    case Net::kRnn3: return 3;    // root velocity / 3, root frame
+    case Net::kRnn4: return 69;   // joints 1..23, camera frame
+    case Net::kRnn6: return 3;    // root position, camera frame
+    case Net::kRnn7: return 144;  // 24 x 6D
+    case Net::kRnn8: return 2;    // contact logits
+  }
+  return 0;
+}
+
+struct MethodWeights::Impl {
+  std::string source;
+  std::vector<nn::RecurrentNet> nets;
+};
+
+std::string MethodWeights::check(const io::TensorMap& tensors) {
+  std::string problems;
+  auto add = [&](const std::string& line) {
+    if (!problems.empty()) problems += "; ";
+    problems += line;
+  };
+  std::set<std::string> known;
+  for (Net n : kNets) {
+    const std::int64_t H = width_of(tensors, n);
+    if (H <= 0) {
+      add(std::string(net_name(n)) + ": width unknown (no " + std::string(net_name(n)) +
+          ".rnn.weight_hh_l0 or .linear1.weight of rank 2)");
+    }
+    for (const auto& e : expected_tensors(n, H)) {
+      known.insert(e.name);
+      auto it = tensors.find(e.name);
+      if (it == tensors.end()) {
+        add("missing " + e.name);
+      } else if (H > 0 && it->second.shape != e.shape) {
+        add(e.name + " is " + it->second.shape_text() + ", expected " + shape_string(e.shape) + " (H=" +
+            std::to_string(H) + ")");
+      }
+    }
+  }
+  for (const auto& [name, tensor] : tensors) {
+    if (!known.count(name)) add("unexpected tensor " + name + " " + tensor.shape_text());
+  }
+  return problems;
+}
+
+MethodWeights MethodWeights::from_tensors(const io::TensorMap& tensors, std::string_view source) {
+  const std::string problems = check(tensors);
+  if (!problems.empty()) {
+    throw Error(ErrorKind::kShape,
+                std::string(source) + ": not the method's six networks (spec 3.5): " + problems);
+  }
+  auto impl = std::make_shared<Impl>();
+  impl->source = std::string(source);
+  impl->nets.reserve(kNumNets);
+  for (Net n : kNets) impl->nets.push_back(nn::RecurrentNet::from_tensors(tensors, net_name(n)));
+  MethodWeights w;
+  w.impl_ = std::move(impl);
+  return w;
+}
+
+MethodWeights MethodWeights::load(const std::filesystem::path& path) {
+  const std::string ext = path.extension().string();
+  if (ext == ".pt" || ext == ".pth") return from_tensors(io::read_torch_state_dict(path), path.string());
+  if (ext == ".safetensors") return from_tensors(io::read_safetensors(path).tensors, path.string());
+  throw Error(ErrorKind::kUnsupported,
+              path.string() + ": expected a weights file ending in .pt, .pth or .safetensors, got '" + ext + "'");
+}
+
+const nn::RecurrentNet& MethodWeights::net(Net n) const noexcept { return impl_->nets[index(n)]; }
+
+std::int64_t MethodWeights::parameter_count() const noexcept {
+  std::int64_t total = 0;
+  for (const auto& n : impl_->nets) total += n.parameter_count();
+  return total;
+}
+
+std::int64_t MethodWeights::step_bytes() const noexcept {
+  std::int64_t total = 0;
+  for (const auto& n : impl_->nets) total += n.step_bytes();
+  return total;
+}
+
+const std::string& MethodWeights::source() const noexcept { return impl_->source; }
+
+}  // namespace robustcap::fusion
