@@ -2,9 +2,16 @@
 // The method's recurrent block (spec §3.1): linear1 -> ReLU -> 2-layer LSTM -> linear2, with
 // RNN-P1's optional init_net (spec §3.2). PyTorch semantics: gate order i, f, g, o; both biases.
 //
-// RecurrentNet is immutable and shared by every stream; RecurrentState holds one stream's (h, c)
-// and scratch, sized at construction. step() never allocates.
+// RecurrentNet is immutable and shared by every stream (copies share one set of weights);
+// RecurrentState holds one stream's (h, c) and all scratch, sized at construction. step() and
+// set_state_from_init_net() never allocate and never throw.
+//
+// The weights are repacked at load into the streaming layout of src/nn/packed_matrix.h, with
+// [W_ih | W_hh] fused per layer and b_ih + b_hh summed once, so one LSTM layer is one pass over
+// 4H x (in + H) floats. The kernel path (AVX-512, AVX2, portable) is chosen at run time; all paths
+// give the same bits (see kernel_path.h).
 #include <cstdint>
+#include <memory>
 #include <span>
 #include <string>
 #include <string_view>
@@ -14,11 +21,16 @@
 
 namespace robustcap::nn {
 
+class RecurrentState;
+
 class RecurrentNet {
  public:
   // Builds from state-dict tensors "<prefix>.linear1.weight", "<prefix>.rnn.weight_ih_l0", ...
-  // Widths come from the tensor shapes. Throws robustcap::Error listing every missing, extra or
-  // misshaped tensor of this net.
+  // (an empty prefix means the bare names "linear1.weight", ... of a per-network file). Widths and
+  // the number of LSTM layers come from the tensor shapes and names; "<prefix>.init_net.{0,2,4}.*"
+  // is optional (Linear layers at the even indices, ReLU between, last one 2*layers*H wide).
+  // Throws robustcap::Error listing, in one message, every missing, extra (under the prefix),
+  // misshaped or non-finite tensor of this net.
   static RecurrentNet from_tensors(const io::TensorMap& tensors, std::string_view prefix);
 
   int input_size() const noexcept;
@@ -26,38 +38,55 @@ class RecurrentNet {
   int output_size() const noexcept;
   int num_layers() const noexcept;
   bool has_init_net() const noexcept;
+  // Input width of init_net (69 joints coordinates for rnn2); 0 without init_net.
+  int init_input_size() const noexcept;
+  // Parameters as stored in the state dict (both LSTM biases counted), init_net included.
   std::int64_t parameter_count() const noexcept;
-  // Weight bytes streamed by one step (everything step() reads once).
+  // Weight bytes streamed by one step (everything step() reads once), packed layout with its
+  // padding; init_net excluded (step() does not read it).
   std::int64_t step_bytes() const noexcept;
 
-  // Implementation detail, public for the kernels.
-  struct Layer;
-  const std::vector<Layer>& layers() const noexcept;
-  // (full definition in src/nn)
- private:
+  // Implementation detail (src/nn/recurrent_net_impl.h), for the kernels and white-box tests.
   struct Impl;
+  const Impl& impl() const noexcept { return *impl_; }
+
+ private:
+  explicit RecurrentNet(std::shared_ptr<const Impl> impl) : impl_(std::move(impl)) {}
   std::shared_ptr<const Impl> impl_;
   friend class RecurrentState;
-  friend void step(const RecurrentNet&, class RecurrentState&, std::span<const float>, std::span<float>);
 };
 
 class RecurrentState {
  public:
+  // Zero state for `net`; keeps the net's weights alive (shared). Allocates all scratch here.
   explicit RecurrentState(const RecurrentNet& net);
   // Zero (h, c): the state of a fresh sequence.
   void reset() noexcept;
-  // h and c of one layer (hidden_size floats each).
+  // h and c of one layer (hidden_size floats each), 0 <= layer < num_layers. Writable, for
+  // snapshots and external initialisation.
   std::span<const float> h(int layer) const noexcept;
   std::span<const float> c(int layer) const noexcept;
   std::span<float> h(int layer) noexcept;
   std::span<float> c(int layer) noexcept;
+
+  // The net this state belongs to (step() requires the same one).
+  const RecurrentNet::Impl& net() const noexcept { return *net_; }
+  // Scratch and state, laid out by the net (src/nn/recurrent_net_impl.h).
+  float* buffer() noexcept { return buffer_.data(); }
+  const float* buffer() const noexcept { return buffer_.data(); }
+
+ private:
+  std::shared_ptr<const RecurrentNet::Impl> net_;
+  std::vector<float> buffer_;
 };
 
 // One time step: out = linear2(LSTM(ReLU(linear1(in)))) and the state advances.
-// in.size() == input_size(), out.size() == output_size().
+// Preconditions (checked; a violation is a programming error and aborts with a message):
+// in.size() == input_size(), out.size() == output_size(), state made for this net.
 void step(const RecurrentNet& net, RecurrentState& state, std::span<const float> in, std::span<float> out);
 // Spec §3.2 feedback: z = init_net(joints) (69 values); h[l] = z[l*H : (l+1)*H],
-// c[l] = z[L*H + l*H : ...]. Requires has_init_net().
+// c[l] = z[L*H + l*H : ...]. Preconditions (checked, abort): has_init_net(),
+// joints.size() == init_input_size(), state made for this net.
 void set_state_from_init_net(const RecurrentNet& net, RecurrentState& state, std::span<const float> joints);
 
 }  // namespace robustcap::nn

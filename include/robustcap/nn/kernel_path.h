@@ -1,0 +1,39 @@
+#pragma once
+// Which matrix-vector kernel the nn runtime uses. Every path computes the same sums in the same
+// order (16 lanes per row, one fixed reduction tree, no fused multiply-add), so results are
+// bit-identical across paths; only the speed differs.
+//
+// The path is chosen once, at the first use: the widest one the CPU supports, unless the
+// environment variable ROBUSTCAP_KERNEL names another ("portable", "avx2", "avx512"; "auto" or
+// unset = widest). A value that is unknown or not supported by this CPU is ignored with one line on
+// stderr, because the per-frame path cannot throw.
+#include <cstdint>
+#include <optional>
+#include <string_view>
+
+namespace robustcap::nn {
+
+enum class KernelPath : std::uint8_t {
+  kPortable,  // plain C++ (any compiler, any CPU)
+  kAvx2,      // x86-64 AVX2, 256-bit
+  kAvx512,    // x86-64 AVX-512F, 512-bit
+};
+
+std::string_view to_string(KernelPath path) noexcept;
+// "portable", "avx2", "avx512"; nullopt for anything else.
+std::optional<KernelPath> parse_kernel_path(std::string_view text) noexcept;
+
+// Whether this build and this CPU (including OS support for the wide registers) can run `path`.
+bool kernel_path_supported(KernelPath path) noexcept;
+// The widest supported path.
+KernelPath best_kernel_path() noexcept;
+// The path a setting of ROBUSTCAP_KERNEL selects ("" or "auto": the best); an unknown or
+// unsupported setting gives the best path and, if `warn`, one line on stderr.
+KernelPath kernel_path_for_setting(std::string_view setting, bool warn = false) noexcept;
+// The path every step() uses now.
+KernelPath active_kernel_path() noexcept;
+// Switches every later step() to `path` (process-wide; meant for tests and benchmarks, not to be
+// called while other threads step). Throws robustcap::Error(kUnsupported) if the CPU lacks it.
+void set_kernel_path(KernelPath path);
+
+}  // namespace robustcap::nn

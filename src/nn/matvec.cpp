@@ -1,0 +1,112 @@
+// The matrix-vector kernels. One body, compiled three times: plain C++ (portable), and with the
+// GCC/Clang vector extension inside functions built for AVX2 and AVX-512F, picked at run time, so
+// the library itself needs no -march flag.
+#include "nn/matvec.h"
+
+#include <algorithm>
+#include <cstring>
+
+// Bit-identical paths need every product rounded before it is added. GCC contracts a*b+c into an
+// FMA by default even in ISO C++ mode whenever the target has FMA (AVX2, AVX-512), which would
+// make the wide paths differ from the portable one; switch contraction off for this file.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC optimize("fp-contract=off")
+#elif defined(__clang__)
+#pragma clang fp contract(off)
+#endif
+
+namespace robustcap::nn::detail {
+
+namespace {
+
+// The lane reduction shared by all paths: lanes[j] += lanes[j + w] for w = 8, 4, 2, 1.
+inline float reduce_lanes(float* lanes) noexcept {
+  for (int width = kLanes / 2; width >= 1; width /= 2) {
+    for (int j = 0; j < width; ++j) lanes[j] += lanes[j + width];
+  }
+  return lanes[0];
+}
+
+void matvec_portable(const PackedMatrix& w, const float* x, const float* bias, float* y) noexcept {
+  const int chunks = w.chunks();
+  const float* p = w.data();
+  for (int block = 0; block < w.row_blocks(); ++block) {
+    float acc[kBlockRows][kLanes] = {};
+    for (int k = 0; k < chunks; ++k) {
+      const float* xk = x + k * kLanes;
+      for (int r = 0; r < kBlockRows; ++r) {
+        for (int j = 0; j < kLanes; ++j) acc[r][j] += p[r * kLanes + j] * xk[j];
+      }
+      p += kBlockRows * kLanes;
+    }
+    const int row0 = block * kBlockRows;
+    const int n = std::min(kBlockRows, w.rows() - row0);
+    for (int r = 0; r < n; ++r) y[row0 + r] = reduce_lanes(acc[r]) + bias[row0 + r];
+  }
+}
+
+#if defined(__GNUC__) && defined(__x86_64__)
+#define ROBUSTCAP_HAVE_X86_PATHS 1
+
+typedef float V16 __attribute__((vector_size(64)));
+
+// Inlined into each target-specific caller, where V16 arithmetic becomes one zmm or two ymm ops.
+__attribute__((always_inline)) inline void matvec_vector_body(const PackedMatrix& w, const float* x,
+                                                              const float* bias, float* y) noexcept {
+  const int chunks = w.chunks();
+  const float* p = w.data();
+  for (int block = 0; block < w.row_blocks(); ++block) {
+    V16 acc[kBlockRows] = {};
+    for (int k = 0; k < chunks; ++k) {
+      V16 xk;
+      std::memcpy(&xk, x + k * kLanes, sizeof(xk));  // input need not be aligned; it sits in L1
+      for (int r = 0; r < kBlockRows; ++r) {
+        const V16 wr = *reinterpret_cast<const V16*>(p + r * kLanes);  // 64-byte aligned by packing
+        acc[r] += wr * xk;
+      }
+      p += kBlockRows * kLanes;
+    }
+    const int row0 = block * kBlockRows;
+    const int n = std::min(kBlockRows, w.rows() - row0);
+    for (int r = 0; r < n; ++r) {
+      float lanes[kLanes];
+      std::memcpy(lanes, &acc[r], sizeof(lanes));
+      y[row0 + r] = reduce_lanes(lanes) + bias[row0 + r];
+    }
+  }
+}
+
+__attribute__((target("avx2"))) void matvec_avx2(const PackedMatrix& w, const float* x, const float* bias,
+                                                 float* y) noexcept {
+  matvec_vector_body(w, x, bias, y);
+}
+
+__attribute__((target("avx512f"))) void matvec_avx512(const PackedMatrix& w, const float* x,
+                                                      const float* bias, float* y) noexcept {
+  matvec_vector_body(w, x, bias, y);
+}
+#endif
+
+}  // namespace
+
+void matvec(KernelPath path, const PackedMatrix& w, const float* x, const float* bias, float* y) noexcept {
+  switch (path) {
+#ifdef ROBUSTCAP_HAVE_X86_PATHS
+    case KernelPath::kAvx512:
+      matvec_avx512(w, x, bias, y);
+      return;
+    case KernelPath::kAvx2:
+      matvec_avx2(w, x, bias, y);
+      return;
+#endif
+    default:
+      matvec_portable(w, x, bias, y);
+      return;
+  }
+}
+
+void matvec(const PackedMatrix& w, const float* x, const float* bias, float* y) noexcept {
+  matvec(active_kernel_path(), w, x, bias, y);
+}
+
+}  // namespace robustcap::nn::detail

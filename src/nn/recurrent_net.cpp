@@ -1,0 +1,360 @@
+#include "robustcap/nn/recurrent_net.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <map>
+#include <optional>
+#include <set>
+
+#include "nn/matvec.h"
+#include "nn/recurrent_net_impl.h"
+#include "robustcap/base/error.h"
+
+namespace robustcap::nn {
+
+using detail::kLanes;
+using detail::LinearLayer;
+using detail::LstmLayer;
+using detail::PackedMatrix;
+using detail::round_up;
+
+namespace {
+
+constexpr int kMethodLayers = 2;  // the method's LSTM depth, assumed only to list missing tensors
+
+// ---------------------------------------------------------------------------------------------
+// Loading: every expected tensor with its expected shape (-1 = any positive size), checked in one
+// pass so the error lists all problems at once.
+
+struct Expected {
+  std::string name;  // without the prefix
+  std::vector<std::int64_t> shape;
+};
+
+class TensorChecker {
+ public:
+  TensorChecker(const io::TensorMap& tensors, std::string_view prefix)
+      : tensors_(tensors), prefix_(prefix.empty() ? std::string() : std::string(prefix) + ".") {}
+
+  std::string key(const std::string& name) const { return prefix_ + name; }
+
+  const io::Tensor* find(const std::string& name) const {
+    auto it = tensors_.find(key(name));
+    return it == tensors_.end() ? nullptr : &it->second;
+  }
+  // Dimension `axis` of a tensor of rank `rank`, or -1 if absent or of another rank.
+  std::int64_t dim(const std::string& name, std::size_t rank, std::size_t axis) const {
+    const io::Tensor* t = find(name);
+    if (t == nullptr || t->shape.size() != rank || t->shape[axis] <= 0) return -1;
+    return t->shape[axis];
+  }
+
+  // Names (without prefix) of all tensors under the prefix.
+  std::vector<std::string> names_under_prefix() const {
+    std::vector<std::string> names;
+    for (const auto& [k, v] : tensors_) {
+      if (k.size() > prefix_.size() && k.compare(0, prefix_.size(), prefix_) == 0) names.push_back(k.substr(prefix_.size()));
+    }
+    return names;
+  }
+
+  // Checks one expected tensor; returns it if usable.
+  const io::Tensor* check(const Expected& e) {
+    expected_.insert(e.name);
+    const io::Tensor* t = find(e.name);
+    const std::string want = shape_string(e.shape);
+    if (t == nullptr) {
+      missing_ = true;
+      problems_.push_back("missing " + key(e.name) + " (expected " + want + ")");
+      return nullptr;
+    }
+    bool ok = t->shape.size() == e.shape.size();
+    for (std::size_t i = 0; ok && i < e.shape.size(); ++i) {
+      ok = t->shape[i] > 0 && (e.shape[i] < 0 || t->shape[i] == e.shape[i]);
+    }
+    if (!ok) {
+      problems_.push_back(key(e.name) + " is " + shape_string(t->shape) + ", expected " + want);
+      return nullptr;
+    }
+    if (static_cast<std::int64_t>(t->values.size()) != t->numel()) {
+      problems_.push_back(key(e.name) + " holds " + std::to_string(t->values.size()) + " values, expected " +
+                          std::to_string(t->numel()) + " for shape " + shape_string(t->shape));
+      return nullptr;
+    }
+    for (std::size_t i = 0; i < t->values.size(); ++i) {
+      if (!std::isfinite(t->values[i])) {
+        problems_.push_back(key(e.name) + " has a non-finite value at flat index " + std::to_string(i) +
+                            ", expected finite weights");
+        return nullptr;
+      }
+    }
+    parameters_ += t->numel();
+    return t;
+  }
+
+  void finish(std::string_view prefix) {
+    for (const auto& name : names_under_prefix()) {
+      if (!expected_.count(name)) {
+        const io::Tensor& t = tensors_.at(key(name));
+        problems_.push_back("unexpected tensor " + key(name) + " " + shape_string(t.shape));
+      }
+    }
+    if (problems_.empty()) return;
+    std::string message = std::string(prefix.empty() ? "recurrent net" : prefix) + ": " +
+                          std::to_string(problems_.size()) + (problems_.size() == 1 ? " problem" : " problems") +
+                          " with the tensors: ";
+    for (std::size_t i = 0; i < problems_.size(); ++i) message += (i ? "; " : "") + problems_[i];
+    throw Error(missing_ ? ErrorKind::kMissing : ErrorKind::kShape, message);
+  }
+
+  std::int64_t parameters() const noexcept { return parameters_; }
+
+ private:
+  const io::TensorMap& tensors_;
+  std::string prefix_;
+  std::set<std::string> expected_;
+  std::vector<std::string> problems_;
+  bool missing_ = false;
+  std::int64_t parameters_ = 0;
+};
+
+// "rnn.weight_ih_l3" -> 3; "init_net.4.weight" -> 4 (with the given head and tail).
+std::optional<int> parse_index(const std::string& name, std::string_view head, std::string_view tail) {
+  if (name.size() <= head.size() + tail.size() || name.compare(0, head.size(), head) != 0 ||
+      name.compare(name.size() - tail.size(), tail.size(), tail) != 0) {
+    return std::nullopt;
+  }
+  const std::string digits = name.substr(head.size(), name.size() - head.size() - tail.size());
+  if (digits.empty() || digits.size() > 4 || !std::all_of(digits.begin(), digits.end(), ::isdigit)) return std::nullopt;
+  return std::stoi(digits);
+}
+
+LinearLayer make_linear(const io::Tensor& weight, const io::Tensor& bias) {
+  LinearLayer layer;
+  layer.out = static_cast<int>(weight.shape[0]);
+  layer.in = static_cast<int>(weight.shape[1]);
+  layer.weight = PackedMatrix(layer.out, round_up(layer.in, kLanes));
+  layer.weight.set_columns(weight.values.data(), layer.in, 0);
+  layer.bias = bias.values;
+  return layer;
+}
+
+std::int64_t linear_bytes(const LinearLayer& layer) {
+  return layer.weight.bytes() + static_cast<std::int64_t>(layer.bias.size() * sizeof(float));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Per-step math.
+
+inline float sigmoid(float x) noexcept { return 1.0f / (1.0f + std::exp(-x)); }
+
+inline void relu_in_place(float* v, int n) noexcept {
+  for (int i = 0; i < n; ++i) v[i] = std::max(v[i], 0.0f);
+}
+
+[[noreturn]] void precondition_failed(const char* what) noexcept {
+  std::fprintf(stderr, "robustcap::nn: precondition violated: %s\n", what);
+  std::abort();
+}
+
+}  // namespace
+
+RecurrentNet RecurrentNet::from_tensors(const io::TensorMap& tensors, std::string_view prefix) {
+  TensorChecker check(tensors, prefix);
+  const auto names = check.names_under_prefix();
+
+  // Number of LSTM layers: one past the highest "_l<k>" index present.
+  int layers = 0;
+  for (const auto& name : names) {
+    for (const char* tail : {"weight_ih_l", "weight_hh_l", "bias_ih_l", "bias_hh_l"}) {
+      if (auto k = parse_index(name + "#", std::string("rnn.") + tail, "#")) layers = std::max(layers, *k + 1);
+    }
+  }
+  if (layers == 0) layers = kMethodLayers;
+
+  // Widths, each from the first tensor that has it.
+  std::int64_t hidden = check.dim("rnn.weight_hh_l0", 2, 1);
+  if (hidden < 0) hidden = check.dim("linear1.weight", 2, 0);
+  if (hidden < 0) hidden = check.dim("linear2.weight", 2, 1);
+  const std::int64_t input = check.dim("linear1.weight", 2, 1);
+  const std::int64_t output = check.dim("linear2.weight", 2, 0);
+  const std::int64_t gates = hidden < 0 ? -1 : 4 * hidden;
+
+  auto impl = std::make_shared<Impl>();
+  const io::Tensor* l1w = check.check({"linear1.weight", {hidden, input}});
+  const io::Tensor* l1b = check.check({"linear1.bias", {hidden}});
+  struct LstmTensors {
+    const io::Tensor *w_ih, *w_hh, *b_ih, *b_hh;
+  };
+  std::vector<LstmTensors> lstm_tensors;
+  for (int l = 0; l < layers; ++l) {
+    const std::string k = std::to_string(l);
+    lstm_tensors.push_back({check.check({"rnn.weight_ih_l" + k, {gates, hidden}}),
+                            check.check({"rnn.weight_hh_l" + k, {gates, hidden}}),
+                            check.check({"rnn.bias_ih_l" + k, {gates}}), check.check({"rnn.bias_hh_l" + k, {gates}})});
+  }
+  const io::Tensor* l2w = check.check({"linear2.weight", {output, hidden}});
+  const io::Tensor* l2b = check.check({"linear2.bias", {output}});
+
+  // init_net: Linear layers at the even indices 0, 2, ..., the last one 2 * layers * H wide.
+  int init_last = -1;
+  for (const auto& name : names) {
+    for (const char* tail : {".weight", ".bias"}) {
+      if (auto k = parse_index(name, "init_net.", tail); k && *k % 2 == 0) init_last = std::max(init_last, *k);
+    }
+  }
+  std::vector<std::pair<const io::Tensor*, const io::Tensor*>> init_tensors;
+  std::int64_t init_in = -1;
+  for (int k = 0; k <= init_last; k += 2) {
+    const std::string base = "init_net." + std::to_string(k);
+    const std::int64_t out = k == init_last ? (hidden < 0 ? -1 : 2 * layers * hidden) : check.dim(base + ".weight", 2, 0);
+    const io::Tensor* w = check.check({base + ".weight", {out, init_in}});
+    const io::Tensor* b = check.check({base + ".bias", {out}});
+    init_tensors.emplace_back(w, b);
+    init_in = w ? w->shape[0] : out;
+  }
+  check.finish(prefix);
+
+  // All tensors present and consistent: pack.
+  impl->input_size = static_cast<int>(input);
+  impl->hidden_size = static_cast<int>(hidden);
+  impl->output_size = static_cast<int>(output);
+  impl->linear1 = make_linear(*l1w, *l1b);
+  impl->linear2 = make_linear(*l2w, *l2b);
+  const int h = impl->hidden_size;
+  for (const auto& t : lstm_tensors) {
+    LstmLayer layer;
+    layer.in = static_cast<int>(t.w_ih->shape[1]);
+    layer.h_column = round_up(layer.in, kLanes);
+    layer.fused = PackedMatrix(4 * h, layer.h_column + round_up(h, kLanes));
+    layer.fused.set_columns(t.w_ih->values.data(), layer.in, 0);
+    layer.fused.set_columns(t.w_hh->values.data(), h, layer.h_column);
+    layer.bias.resize(4 * static_cast<std::size_t>(h));
+    for (std::size_t i = 0; i < layer.bias.size(); ++i) layer.bias[i] = t.b_ih->values[i] + t.b_hh->values[i];
+    impl->lstm.push_back(std::move(layer));
+  }
+  for (const auto& [w, b] : init_tensors) impl->init_net.push_back(make_linear(*w, *b));
+
+  impl->parameter_count = check.parameters();
+  impl->step_bytes = linear_bytes(impl->linear1) + linear_bytes(impl->linear2);
+  for (const auto& layer : impl->lstm) {
+    impl->step_bytes += layer.fused.bytes() + static_cast<std::int64_t>(layer.bias.size() * sizeof(float));
+  }
+
+  // The per-stream buffer layout.
+  auto& layout = impl->layout;
+  std::size_t cursor = 0;
+  auto region = [&cursor](int floats) {
+    const std::size_t at = cursor;
+    cursor += static_cast<std::size_t>(round_up(std::max(floats, 1), kLanes));
+    return at;
+  };
+  layout.input = region(impl->input_size);
+  for (const auto& layer : impl->lstm) {
+    layout.xh.push_back(region(layer.fused.padded_cols()));
+    layout.c.push_back(region(h));
+  }
+  layout.gates = region(4 * h);
+  if (!impl->init_net.empty()) {
+    layout.init_input = region(impl->init_net.front().in);
+    for (const auto& layer : impl->init_net) layout.init.push_back(region(layer.out));
+  }
+  layout.total = cursor;
+  return RecurrentNet(std::move(impl));
+}
+
+int RecurrentNet::input_size() const noexcept { return impl_->input_size; }
+int RecurrentNet::hidden_size() const noexcept { return impl_->hidden_size; }
+int RecurrentNet::output_size() const noexcept { return impl_->output_size; }
+int RecurrentNet::num_layers() const noexcept { return static_cast<int>(impl_->lstm.size()); }
+bool RecurrentNet::has_init_net() const noexcept { return !impl_->init_net.empty(); }
+int RecurrentNet::init_input_size() const noexcept { return impl_->init_net.empty() ? 0 : impl_->init_net.front().in; }
+std::int64_t RecurrentNet::parameter_count() const noexcept { return impl_->parameter_count; }
+std::int64_t RecurrentNet::step_bytes() const noexcept { return impl_->step_bytes; }
+
+RecurrentState::RecurrentState(const RecurrentNet& net) : net_(net.impl_), buffer_(net_->layout.total, 0.0f) {}
+
+void RecurrentState::reset() noexcept { std::fill(buffer_.begin(), buffer_.end(), 0.0f); }
+
+std::span<const float> RecurrentState::h(int layer) const noexcept {
+  return {buffer_.data() + net_->layout.xh[layer] + net_->lstm[layer].h_column, static_cast<std::size_t>(net_->hidden_size)};
+}
+std::span<const float> RecurrentState::c(int layer) const noexcept {
+  return {buffer_.data() + net_->layout.c[layer], static_cast<std::size_t>(net_->hidden_size)};
+}
+std::span<float> RecurrentState::h(int layer) noexcept {
+  return {buffer_.data() + net_->layout.xh[layer] + net_->lstm[layer].h_column, static_cast<std::size_t>(net_->hidden_size)};
+}
+std::span<float> RecurrentState::c(int layer) noexcept {
+  return {buffer_.data() + net_->layout.c[layer], static_cast<std::size_t>(net_->hidden_size)};
+}
+
+void step(const RecurrentNet& net, RecurrentState& state, std::span<const float> in, std::span<float> out) {
+  const RecurrentNet::Impl& m = net.impl();
+  if (&state.net() != &m) precondition_failed("step: the state was made for another net");
+  if (static_cast<int>(in.size()) != m.input_size) precondition_failed("step: in.size() != input_size()");
+  if (static_cast<int>(out.size()) != m.output_size) precondition_failed("step: out.size() != output_size()");
+
+  float* buffer = state.buffer();
+  const auto& layout = m.layout;
+  const int h = m.hidden_size;
+
+  float* input = buffer + layout.input;
+  std::copy(in.begin(), in.end(), input);
+  // linear1 + ReLU straight into layer 0's x slot.
+  float* x0 = buffer + layout.xh[0];
+  detail::matvec(m.linear1.weight, input, m.linear1.bias.data(), x0);
+  relu_in_place(x0, h);
+
+  float* z = buffer + layout.gates;
+  for (std::size_t l = 0; l < m.lstm.size(); ++l) {
+    const LstmLayer& layer = m.lstm[l];
+    float* xh = buffer + layout.xh[l];
+    detail::matvec(layer.fused, xh, layer.bias.data(), z);
+    float* h_l = xh + layer.h_column;
+    float* c_l = buffer + layout.c[l];
+    const float* zi = z;
+    const float* zf = z + h;
+    const float* zg = z + 2 * h;
+    const float* zo = z + 3 * h;
+    for (int j = 0; j < h; ++j) {
+      const float c_new = sigmoid(zf[j]) * c_l[j] + sigmoid(zi[j]) * std::tanh(zg[j]);
+      c_l[j] = c_new;
+      h_l[j] = sigmoid(zo[j]) * std::tanh(c_new);
+    }
+    if (l + 1 < m.lstm.size()) std::copy(h_l, h_l + h, buffer + layout.xh[l + 1]);
+  }
+  const LstmLayer& top = m.lstm.back();
+  detail::matvec(m.linear2.weight, buffer + layout.xh.back() + top.h_column, m.linear2.bias.data(), out.data());
+}
+
+void set_state_from_init_net(const RecurrentNet& net, RecurrentState& state, std::span<const float> joints) {
+  const RecurrentNet::Impl& m = net.impl();
+  if (&state.net() != &m) precondition_failed("set_state_from_init_net: the state was made for another net");
+  if (m.init_net.empty()) precondition_failed("set_state_from_init_net: the net has no init_net");
+  if (static_cast<int>(joints.size()) != m.init_net.front().in) {
+    precondition_failed("set_state_from_init_net: joints.size() != init_input_size()");
+  }
+  float* buffer = state.buffer();
+  const auto& layout = m.layout;
+  const float* x = buffer + layout.init_input;
+  std::copy(joints.begin(), joints.end(), buffer + layout.init_input);
+  for (std::size_t k = 0; k < m.init_net.size(); ++k) {
+    float* y = buffer + layout.init[k];
+    detail::matvec(m.init_net[k].weight, x, m.init_net[k].bias.data(), y);
+    if (k + 1 < m.init_net.size()) relu_in_place(y, m.init_net[k].out);
+    x = y;
+  }
+  // z viewed as [2 (h, c), layers, H].
+  const int h = m.hidden_size;
+  const int layers = static_cast<int>(m.lstm.size());
+  for (int l = 0; l < layers; ++l) {
+    std::copy(x + l * h, x + (l + 1) * h, state.h(l).data());
+    std::copy(x + (layers + l) * h, x + (layers + l + 1) * h, state.c(l).data());
+  }
+}
+
+}  // namespace robustcap::nn

@@ -1,0 +1,154 @@
+// The packed layout and the matrix-vector kernels: against a double-precision reference, and every
+// kernel path bit-identical to the portable one.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <random>
+#include <vector>
+
+#include "nn/matvec.h"
+#include "nn/packed_matrix.h"
+#include "robustcap/base/error.h"
+#include "robustcap/nn/kernel_path.h"
+
+namespace robustcap::nn::detail {
+namespace {
+
+std::vector<KernelPath> supported_paths() {
+  std::vector<KernelPath> paths;
+  for (auto p : {KernelPath::kPortable, KernelPath::kAvx2, KernelPath::kAvx512}) {
+    if (kernel_path_supported(p)) paths.push_back(p);
+  }
+  return paths;
+}
+
+std::vector<float> random_vector(std::size_t n, std::mt19937& rng, float bound = 1.0f) {
+  std::uniform_real_distribution<float> dist(-bound, bound);
+  std::vector<float> v(n);
+  for (auto& x : v) x = dist(rng);
+  return v;
+}
+
+TEST(PackedMatrix, SetColumnsRoundTripsAndPadsWithZeros) {
+  std::mt19937 rng(1);
+  const int rows = 13, a_cols = 7, b_cols = 21;
+  const auto a = random_vector(rows * a_cols, rng);
+  const auto b = random_vector(rows * b_cols, rng);
+  PackedMatrix m(rows, 16 + round_up(b_cols, kLanes));
+  m.set_columns(a.data(), a_cols, 0);
+  m.set_columns(b.data(), b_cols, 16);
+  EXPECT_EQ(m.padded_rows(), 16);
+  EXPECT_EQ(m.padded_cols(), 48);
+  EXPECT_EQ(reinterpret_cast<std::uintptr_t>(m.data()) % 64, 0u);
+  for (int r = 0; r < m.padded_rows(); ++r) {
+    for (int c = 0; c < m.padded_cols(); ++c) {
+      float want = 0.0f;
+      if (r < rows && c < a_cols) want = a[r * a_cols + c];
+      if (r < rows && c >= 16 && c < 16 + b_cols) want = b[r * b_cols + (c - 16)];
+      ASSERT_EQ(m.at(r, c), want) << r << "," << c;
+    }
+  }
+  const PackedMatrix copy = m;
+  EXPECT_EQ(std::memcmp(copy.data(), m.data(), m.bytes()), 0);
+  EXPECT_NE(copy.data(), m.data());
+}
+
+struct Size {
+  int rows, cols;
+};
+
+class MatvecSizes : public ::testing::TestWithParam<Size> {};
+
+TEST_P(MatvecSizes, MatchesDoubleReferenceAndPathsAgreeBitwise) {
+  const auto [rows, cols] = GetParam();
+  std::mt19937 rng(rows * 1000 + cols);
+  const auto w = random_vector(static_cast<std::size_t>(rows) * cols, rng);
+  const auto bias = random_vector(rows, rng);
+  PackedMatrix m(rows, round_up(cols, kLanes));
+  m.set_columns(w.data(), cols, 0);
+  std::vector<float> x = random_vector(m.padded_cols(), rng, 2.0f);
+  std::fill(x.begin() + cols, x.end(), 0.0f);
+
+  std::vector<float> portable(rows);
+  matvec(KernelPath::kPortable, m, x.data(), bias.data(), portable.data());
+  for (int r = 0; r < rows; ++r) {
+    double ref = bias[r], magnitude = std::abs(bias[r]);
+    for (int c = 0; c < cols; ++c) {
+      ref += static_cast<double>(w[r * cols + c]) * x[c];
+      magnitude += std::abs(static_cast<double>(w[r * cols + c]) * x[c]);
+    }
+    ASSERT_NEAR(portable[r], ref, 1e-6 * (1.0 + magnitude)) << "row " << r;
+  }
+  for (KernelPath path : supported_paths()) {
+    std::vector<float> y(rows + 1, 12345.0f);  // one sentinel past the end
+    matvec(path, m, x.data(), bias.data(), y.data());
+    EXPECT_EQ(std::memcmp(y.data(), portable.data(), rows * sizeof(float)), 0) << to_string(path);
+    EXPECT_EQ(y[rows], 12345.0f) << to_string(path) << " wrote past the rows";
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(OddAndRealWidths, MatvecSizes,
+                         ::testing::Values(Size{1, 1}, Size{3, 17}, Size{8, 16}, Size{13, 45}, Size{180, 90},
+                                           Size{69, 512}, Size{2048, 1024}));
+
+TEST(Matvec, ColumnGroupsComputeFusedProduct) {
+  // [A | B] [x ; h] = A x + B h, with h in its own zero-padded slot: the fused LSTM product.
+  std::mt19937 rng(3);
+  const int rows = 20, in = 7, hidden = 5;
+  const auto a = random_vector(rows * in, rng);
+  const auto b = random_vector(rows * hidden, rng);
+  const auto bias = random_vector(rows, rng);
+  PackedMatrix m(rows, 32);
+  m.set_columns(a.data(), in, 0);
+  m.set_columns(b.data(), hidden, 16);
+  std::vector<float> xh(32, 0.0f);
+  const auto x = random_vector(in, rng);
+  const auto h = random_vector(hidden, rng);
+  std::copy(x.begin(), x.end(), xh.begin());
+  std::copy(h.begin(), h.end(), xh.begin() + 16);
+  std::vector<float> y(rows);
+  matvec(m, xh.data(), bias.data(), y.data());
+  for (int r = 0; r < rows; ++r) {
+    double ref = bias[r];
+    for (int c = 0; c < in; ++c) ref += static_cast<double>(a[r * in + c]) * x[c];
+    for (int c = 0; c < hidden; ++c) ref += static_cast<double>(b[r * hidden + c]) * h[c];
+    EXPECT_NEAR(y[r], ref, 1e-5);
+  }
+}
+
+TEST(KernelPath, NamesRoundTrip) {
+  for (auto p : {KernelPath::kPortable, KernelPath::kAvx2, KernelPath::kAvx512}) {
+    EXPECT_EQ(parse_kernel_path(to_string(p)), p);
+  }
+  EXPECT_FALSE(parse_kernel_path("AVX512"));
+  EXPECT_FALSE(parse_kernel_path(""));
+  EXPECT_TRUE(kernel_path_supported(KernelPath::kPortable));
+  EXPECT_TRUE(kernel_path_supported(best_kernel_path()));
+}
+
+TEST(KernelPath, SettingSelectsPathOrFallsBackToBest) {
+  EXPECT_EQ(kernel_path_for_setting("portable"), KernelPath::kPortable);
+  EXPECT_EQ(kernel_path_for_setting(""), best_kernel_path());
+  EXPECT_EQ(kernel_path_for_setting("auto"), best_kernel_path());
+  EXPECT_EQ(kernel_path_for_setting("sse9"), best_kernel_path());
+  for (auto p : supported_paths()) EXPECT_EQ(kernel_path_for_setting(to_string(p)), p);
+}
+
+TEST(KernelPath, SetKernelPathSwitchesAndRejectsUnsupported) {
+  const KernelPath before = active_kernel_path();
+  set_kernel_path(KernelPath::kPortable);
+  EXPECT_EQ(active_kernel_path(), KernelPath::kPortable);
+  for (auto p : {KernelPath::kAvx2, KernelPath::kAvx512}) {
+    if (kernel_path_supported(p)) {
+      set_kernel_path(p);
+      EXPECT_EQ(active_kernel_path(), p);
+    } else {
+      EXPECT_THROW(set_kernel_path(p), Error);
+    }
+  }
+  set_kernel_path(before);
+}
+
+}  // namespace
+}  // namespace robustcap::nn::detail
