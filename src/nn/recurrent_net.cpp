@@ -9,6 +9,7 @@
 #include <optional>
 #include <set>
 
+#include "nn/lstm_gates.h"
 #include "nn/matvec.h"
 #include "nn/recurrent_net_impl.h"
 #include "robustcap/base/error.h"
@@ -148,8 +149,6 @@ std::int64_t linear_bytes(const LinearLayer& layer) {
 
 // ---------------------------------------------------------------------------------------------
 // Per-step math.
-
-inline float sigmoid(float x) noexcept { return 1.0f / (1.0f + std::exp(-x)); }
 
 inline void relu_in_place(float* v, int n) noexcept {
   for (int i = 0; i < n; ++i) v[i] = std::max(v[i], 0.0f);
@@ -315,16 +314,7 @@ void step(const RecurrentNet& net, RecurrentState& state, std::span<const float>
     float* xh = buffer + layout.xh[l];
     detail::matvec(layer.fused, xh, layer.bias.data(), z);
     float* h_l = xh + layer.h_column;
-    float* c_l = buffer + layout.c[l];
-    const float* zi = z;
-    const float* zf = z + h;
-    const float* zg = z + 2 * h;
-    const float* zo = z + 3 * h;
-    for (int j = 0; j < h; ++j) {
-      const float c_new = sigmoid(zf[j]) * c_l[j] + sigmoid(zi[j]) * std::tanh(zg[j]);
-      c_l[j] = c_new;
-      h_l[j] = sigmoid(zo[j]) * std::tanh(c_new);
-    }
+    detail::lstm_gates(z, h, buffer + layout.c[l], h_l);
     if (l + 1 < m.lstm.size()) std::copy(h_l, h_l + h, buffer + layout.xh[l + 1]);
   }
   const LstmLayer& top = m.lstm.back();

@@ -1,0 +1,226 @@
+// nn runtime speed against the memory-bandwidth floor.
+//
+// A recurrent step at batch 1 is a few matrix-vector products over weights far larger than the
+// caches, so its floor is the time to read the weights once. BM_MemoryStreamFloor measures that
+// floor directly (a read-sum of a buffer of the same size, one thread); every step benchmark
+// reports GB/s and floor_ratio = step time / floor time for its own byte count (1.0 = at the floor),
+// both in thread CPU time (robust on a shared machine; Google Benchmark's CPU column), and
+// floor_ratio_wall in elapsed time.
+//
+//   build-C/bench_nn --benchmark_counters_tabular=true
+#include <benchmark/benchmark.h>
+
+#include <algorithm>
+#include <chrono>
+#include <ctime>
+#include <cstdlib>
+#include <map>
+#include <memory>
+#include <vector>
+
+#include "robustcap/nn/block_shape.h"
+#include "robustcap/nn/kernel_path.h"
+#include "robustcap/nn/recurrent_net.h"
+
+namespace {
+
+using robustcap::nn::BlockShape;
+using robustcap::nn::KernelPath;
+using robustcap::nn::RecurrentNet;
+using robustcap::nn::RecurrentState;
+
+typedef float V16 __attribute__((vector_size(64)));
+
+// Sum of n floats (n a multiple of 128), 8 independent 16-lane accumulators, one forward stream.
+__attribute__((target_clones("avx512f", "avx2", "default"))) float stream_sum(const float* data, std::size_t n) {
+  V16 acc[8] = {};
+  for (std::size_t i = 0; i < n; i += 128) {
+    for (int k = 0; k < 8; ++k) acc[k] += *reinterpret_cast<const V16*>(data + i + 16 * k);
+  }
+  V16 total = acc[0] + acc[1] + acc[2] + acc[3] + acc[4] + acc[5] + acc[6] + acc[7];
+  float s = 0.0f;
+  for (int j = 0; j < 16; ++j) s += total[j];
+  return s;
+}
+
+struct StreamBuffer {
+  explicit StreamBuffer(std::int64_t bytes)
+      : floats(static_cast<std::size_t>((bytes / 4 + 127) / 128 * 128)),
+        data(static_cast<float*>(std::aligned_alloc(64, floats * sizeof(float)))) {
+    for (std::size_t i = 0; i < floats; ++i) data.get()[i] = static_cast<float>(i % 7) * 0.125f;
+  }
+  struct Free {
+    void operator()(float* p) const noexcept { std::free(p); }
+  };
+  std::size_t floats;
+  std::unique_ptr<float, Free> data;
+};
+
+StreamBuffer& stream_buffer(std::int64_t bytes) {
+  static std::map<std::int64_t, std::unique_ptr<StreamBuffer>> buffers;
+  auto& b = buffers[bytes];
+  if (!b) b = std::make_unique<StreamBuffer>(bytes);
+  return *b;
+}
+
+double thread_cpu_now() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+double wall_now() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
+
+struct Seconds {
+  double cpu = 0.0;   // this thread's CPU time
+  double wall = 0.0;  // elapsed time
+};
+
+// Median time of one read-sum over `bytes`, measured once per size and cached, so every step
+// benchmark in the run compares against the same floor. Thread CPU time is the figure to trust on
+// a shared machine (it leaves out the time other processes held the core); wall time is reported too.
+Seconds floor_seconds(std::int64_t bytes) {
+  static std::map<std::int64_t, Seconds> cache;
+  if (auto it = cache.find(bytes); it != cache.end()) return it->second;
+  StreamBuffer& buffer = stream_buffer(bytes);
+  std::vector<double> cpu, wall;
+  const int reps = bytes > (64 << 20) ? 21 : 301;
+  for (int r = 0; r < reps + 2; ++r) {
+    const double c0 = thread_cpu_now(), w0 = wall_now();
+    benchmark::DoNotOptimize(stream_sum(buffer.data.get(), buffer.floats));
+    const double c1 = thread_cpu_now(), w1 = wall_now();
+    if (r >= 2) {
+      cpu.push_back(c1 - c0);
+      wall.push_back(w1 - w0);
+    }
+  }
+  auto median = [](std::vector<double>& v) {
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  return cache[bytes] = Seconds{median(cpu), median(wall)};
+}
+
+// Times the benchmark loop itself (thread CPU and wall), for the floor ratios.
+class LoopTimer {
+ public:
+  LoopTimer() : cpu0_(thread_cpu_now()), wall0_(wall_now()) {}
+  Seconds per_iteration(const benchmark::State& state) const {
+    const double n = static_cast<double>(std::max<benchmark::IterationCount>(state.iterations(), 1));
+    return {(thread_cpu_now() - cpu0_) / n, (wall_now() - wall0_) / n};
+  }
+
+ private:
+  double cpu0_, wall0_;
+};
+
+void report(benchmark::State& state, std::int64_t bytes, const LoopTimer& timer) {
+  const Seconds step = timer.per_iteration(state);
+  const Seconds floor = floor_seconds(bytes);
+  state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations()) * bytes);
+  state.counters["MB"] = static_cast<double>(bytes) / 1e6;
+  state.counters["GB/s"] = static_cast<double>(bytes) / 1e9 / step.cpu;  // per CPU second
+  state.counters["floor_GB/s"] = static_cast<double>(bytes) / 1e9 / floor.cpu;
+  // step time / floor time for the same bytes: 1.0 = at the memory-bandwidth floor.
+  state.counters["floor_ratio"] = step.cpu / floor.cpu;
+  state.counters["floor_ratio_wall"] = step.wall / floor.wall;
+}
+
+struct Net {
+  RecurrentNet net;
+  std::vector<float> in, out;
+};
+
+Net make_net(const BlockShape& shape, std::uint64_t seed) {
+  RecurrentNet net = RecurrentNet::from_tensors(robustcap::nn::random_block_tensors(shape, "net", seed), "net");
+  std::vector<float> in(net.input_size());
+  for (std::size_t i = 0; i < in.size(); ++i) in[i] = 0.01f * static_cast<float>(i % 17) - 0.08f;
+  std::vector<float> out(net.output_size());
+  return {std::move(net), std::move(in), std::move(out)};
+}
+
+// The block at width H with the paper's input/output sizes for that width.
+const Net& lstm_net(int hidden) {
+  static std::map<int, std::unique_ptr<Net>> nets;
+  auto& n = nets[hidden];
+  if (!n) {
+    BlockShape shape{72, hidden, 69, 2, {}};                        // rnn2-like
+    if (hidden == 1024) shape = BlockShape{240, hidden, 3, 2, {}};  // rnn6
+    if (hidden == 1280) shape = BlockShape{171, hidden, 69, 2, {}};  // rnn4
+    n = std::make_unique<Net>(make_net(shape, static_cast<std::uint64_t>(hidden)));
+  }
+  return *n;
+}
+
+void BM_LstmStep(benchmark::State& state, KernelPath path) {
+  const Net& n = lstm_net(static_cast<int>(state.range(0)));
+  const KernelPath before = robustcap::nn::active_kernel_path();
+  robustcap::nn::set_kernel_path(path);
+  RecurrentState s(n.net);
+  std::vector<float> out(n.out.size());
+  LoopTimer timer;
+  for (auto _ : state) {
+    robustcap::nn::step(n.net, s, n.in, out);
+    benchmark::DoNotOptimize(out.data());
+  }
+  robustcap::nn::set_kernel_path(before);
+  report(state, n.net.step_bytes(), timer);
+}
+
+const std::vector<Net>& paper_nets() {
+  static const std::vector<Net> nets = [] {
+    std::vector<Net> v;
+    std::uint64_t seed = 1;
+    for (const auto& named : robustcap::nn::paper_block_shapes()) v.push_back(make_net(named.shape, seed++));
+    return v;
+  }();
+  return nets;
+}
+
+std::int64_t paper_step_bytes() {
+  std::int64_t bytes = 0;
+  for (const auto& n : paper_nets()) bytes += n.net.step_bytes();
+  return bytes;
+}
+
+// One step of all six nets (rnn2, rnn3, rnn4, rnn6, rnn7, rnn8): the estimator's per-frame network cost.
+void BM_PaperNetsStep(benchmark::State& state, KernelPath path) {
+  const auto& nets = paper_nets();
+  const KernelPath before = robustcap::nn::active_kernel_path();
+  robustcap::nn::set_kernel_path(path);
+  std::vector<RecurrentState> states;
+  std::vector<std::vector<float>> outs;
+  std::int64_t parameters = 0;
+  for (const auto& n : nets) {
+    states.emplace_back(n.net);
+    outs.emplace_back(n.out.size());
+    parameters += n.net.parameter_count();
+  }
+  LoopTimer timer;
+  for (auto _ : state) {
+    for (std::size_t i = 0; i < nets.size(); ++i) robustcap::nn::step(nets[i].net, states[i], nets[i].in, outs[i]);
+    benchmark::ClobberMemory();
+  }
+  robustcap::nn::set_kernel_path(before);
+  state.counters["Mparams"] = static_cast<double>(parameters) / 1e6;
+  report(state, paper_step_bytes(), timer);
+}
+
+// The floor itself: a read-sum of as many bytes as BM_PaperNetsStep streams.
+void BM_MemoryStreamFloor(benchmark::State& state) {
+  const std::int64_t bytes = paper_step_bytes();
+  StreamBuffer& buffer = stream_buffer(bytes);
+  LoopTimer timer;
+  for (auto _ : state) benchmark::DoNotOptimize(stream_sum(buffer.data.get(), buffer.floats));
+  report(state, bytes, timer);
+}
+
+BENCHMARK_CAPTURE(BM_LstmStep, best, robustcap::nn::best_kernel_path())
+    ->Arg(64)->Arg(512)->Arg(1024)->Arg(1280)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_LstmStep, portable, KernelPath::kPortable)->Arg(1280)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_MemoryStreamFloor)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PaperNetsStep, best, robustcap::nn::best_kernel_path())->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PaperNetsStep, portable, KernelPath::kPortable)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();
