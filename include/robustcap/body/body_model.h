@@ -55,15 +55,25 @@ class BodyModel {
   const std::vector<Vec3f>& rest_vertices() const noexcept { return rest_vertices_; }
   const std::vector<float>& skin_weights() const noexcept { return skin_weights_; }
   const std::vector<std::array<int, 3>>& faces() const noexcept { return faces_; }
+  // The non-zero entries of skin_weights() in compressed rows (built once at load so skinning
+  // touches only the joints that move a vertex): vertex v uses entries [row_begin[v], row_begin[v+1]).
+  struct SparseWeights {
+    std::vector<int> row_begin;  // V + 1 offsets
+    std::vector<int> joint;      // joint index of each entry
+    std::vector<float> weight;   // weight of each entry
+  };
+  const SparseWeights& sparse_skin_weights() const noexcept { return sparse_weights_; }
 
   // The six IMU position sites (spec §1.7) and the 33 raw landmark sites (spec §1.8, before the
   // joint overrides).
   const std::array<Site, kNumImus>& imu_sites() const noexcept { return imu_sites_; }
   const std::array<Site, kNumLandmarks>& landmark_sites() const noexcept { return landmark_sites_; }
 
-  // Leg length (hip to ankle to foot, rest pose), metres; used by retargeting.
+  // Leg length, metres, rest pose: the bone lengths hip->knee + knee->ankle + ankle->foot, mean of
+  // the left and right legs; used by retargeting.
   float leg_length() const noexcept;
-  // Distance from the head joint to the lower foot joint in the rest pose.
+  // Vertical (Y, the body's up axis) distance from the head joint down to the lower foot joint in
+  // the rest pose, metres (about 1.50 m for the built-in body).
   float height() const noexcept;
 
  private:
@@ -74,6 +84,7 @@ class BodyModel {
   std::vector<Vec3f> rest_vertices_;
   std::vector<float> skin_weights_;
   std::vector<std::array<int, 3>> faces_;
+  SparseWeights sparse_weights_;
   std::array<Site, kNumImus> imu_sites_{};
   std::array<Site, kNumLandmarks> landmark_sites_{};
   friend class BodyModelBuilder;
