@@ -1,29 +1,12 @@
-// The per-frame step allocates nothing after construction: every global operator new in this test
-// binary is counted while a window is open.
+// The per-frame step allocates nothing after construction (every operator new on this thread is
+// counted, tests/support/alloc_counter.h).
 #include <gtest/gtest.h>
-
-#include <atomic>
-#include <cstdlib>
-#include <new>
 
 #include "fusion/reference_support.h"
 #include "robustcap/fusion/estimator.h"
-
-namespace {
-std::atomic<bool> g_counting{false};
-std::atomic<long> g_allocations{0};
-}  // namespace
-
-void* operator new(std::size_t size) {
-  if (g_counting.load(std::memory_order_relaxed)) g_allocations.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(size == 0 ? 1 : size)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t size) { return operator new(size); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+#include "support/alloc_counter.h"
+// The one file of fusion_tests that defines the counting operator new replacements.
+#include "support/alloc_counter_replacement.h"
 
 namespace robustcap::fusion {
 namespace {
@@ -44,35 +27,29 @@ TEST(EstimatorAllocation, StepAllocatesNothingOnAnyBranch) {
       long total = 0;
       for (int t = 0; t < seq.frames; ++t) {
         seq.frame(t, f, fo);
-        g_allocations = 0;
-        g_counting = true;
+        test::AllocationCounter good;
         const Status st = est.step(f, fo, e);
-        g_counting = false;
+        total += good.allocations();
         ASSERT_TRUE(st.ok()) << st.message();
-        total += g_allocations;
         // A rejected frame must not allocate either (its message lives in the Status).
         SensorFrame bad = f;
         bad.kp2d[0][2] = 2.0f;
-        g_allocations = 0;
-        g_counting = true;
+        test::AllocationCounter rejected_counter;
         const Status rejected = est.step(bad, fo, e);
-        g_counting = false;
+        total += rejected_counter.allocations();
         ASSERT_FALSE(rejected.ok());
-        total += g_allocations;
       }
       EXPECT_EQ(total, 0) << name << (live ? " live" : "");
     }
   }
 }
 
-TEST(EstimatorAllocation, CounterWorks) {
+TEST(EstimatorAllocation, CounterSeesAllocations) {
   // Guards the test above against a counter that never counts.
-  g_allocations = 0;
-  g_counting = true;
+  test::AllocationCounter counter;
   auto* p = new std::vector<int>(10);
-  g_counting = false;
   delete p;
-  EXPECT_GE(g_allocations.load(), 1);
+  EXPECT_GE(counter.allocations(), 1);
 }
 
 }  // namespace
