@@ -174,6 +174,12 @@ TEST(TorchCheckpointMalformed, BrokenFilesAreNamed) {
   expect_error([&] { read_torch_file(pickle); }, ErrorKind::kFormat, {pickle + ": params/data.pkl: truncated pickle", "offset"});
   const std::string missing = torch_path("broken_missing_storage.pt").string();
   expect_error([&] { read_torch_file(missing); }, ErrorKind::kMissing, {missing + ": storage entry 'params/data/0' is missing"});
+  const std::string short_storage = torch_path("broken_short_storage.pt").string();
+  expect_error([&] { read_torch_file(short_storage); }, ErrorKind::kFormat,
+               {short_storage + ": params/data/0 is 8 bytes, expected 24 for 6 elements of torch.FloatStorage"});
+  const std::string device = torch_path("broken_device.pt").string();
+  expect_error([&] { read_torch_file(device); }, ErrorKind::kUnsupported,
+               {device + ": storage 0 is on device 'xla' (expected cpu or cuda:N)", "opcode 'Q'"});
   expect_error([&] { read_torch_file(data_path("io/all_dtypes.npz")); }, ErrorKind::kFormat,
                {"all_dtypes.npz: no <archive>/data.pkl entry"});
   expect_error([&] { read_torch_file(data_path("io/f4_v1.npy")); }, ErrorKind::kFormat, {"not a torch.save zip"});
