@@ -55,7 +55,10 @@ function(robustcap_add_test_suite layer)
     ROBUSTCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     ROBUSTCAP_BINARY_DIR="${PROJECT_BINARY_DIR}"
     ROBUSTCAP_CLI="$<TARGET_FILE:robustcap>")
-  add_dependencies(${target} robustcap)
+  # Only the CLI suite needs the binary built; a half-written command must not block other suites.
+  if(layer STREQUAL "cli")
+    add_dependencies(${target} robustcap)
+  endif()
   gtest_discover_tests(${target}
     TEST_PREFIX "${layer}."
     PROPERTIES LABELS "${layer};${ARG_LABELS}"
