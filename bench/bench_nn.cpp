@@ -75,12 +75,10 @@ struct Seconds {
   double wall = 0.0;  // elapsed time
 };
 
-// Median time of one read-sum over `bytes`, measured once per size and cached, so every step
-// benchmark in the run compares against the same floor. Thread CPU time is the figure to trust on
-// a shared machine (it leaves out the time other processes held the core); wall time is reported too.
+// Median time of one read-sum over `bytes`, measured right after the benchmark loop it is compared
+// with, so both see the same load on a shared machine. Thread CPU time is the figure to trust there
+// (it leaves out the time other processes held the core); wall time is reported too.
 Seconds floor_seconds(std::int64_t bytes) {
-  static std::map<std::int64_t, Seconds> cache;
-  if (auto it = cache.find(bytes); it != cache.end()) return it->second;
   StreamBuffer& buffer = stream_buffer(bytes);
   std::vector<double> cpu, wall;
   const int reps = bytes > (64 << 20) ? 21 : 301;
@@ -97,7 +95,7 @@ Seconds floor_seconds(std::int64_t bytes) {
     std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
     return v[v.size() / 2];
   };
-  return cache[bytes] = Seconds{median(cpu), median(wall)};
+  return Seconds{median(cpu), median(wall)};
 }
 
 // Times the benchmark loop itself (thread CPU and wall), for the floor ratios.
@@ -166,6 +164,26 @@ void BM_LstmStep(benchmark::State& state, KernelPath path) {
   report(state, n.net.step_bytes(), timer);
 }
 
+// Offline throughput: B streams per weight pass (step_batch); us_per_stream is the cost of one
+// stream's step, floor_ratio compares one batched step with streaming the weights once.
+void BM_LstmStepBatch(benchmark::State& state) {
+  const Net& n = lstm_net(static_cast<int>(state.range(0)));
+  const auto streams = static_cast<std::size_t>(state.range(1));
+  std::vector<RecurrentState> states(streams, RecurrentState(n.net));
+  std::vector<RecurrentState*> pointers;
+  for (auto& s : states) pointers.push_back(&s);
+  std::vector<float> in(streams * n.in.size()), out(streams * n.out.size());
+  for (std::size_t i = 0; i < in.size(); ++i) in[i] = n.in[i % n.in.size()];
+  LoopTimer timer;
+  for (auto _ : state) {
+    robustcap::nn::step_batch(n.net, pointers, in, out);
+    benchmark::DoNotOptimize(out.data());
+  }
+  const Seconds per_step = timer.per_iteration(state);
+  report(state, n.net.step_bytes(), timer);
+  state.counters["us_per_stream"] = per_step.cpu * 1e6 / static_cast<double>(streams);
+}
+
 const std::vector<Net>& paper_nets() {
   static const std::vector<Net> nets = [] {
     std::vector<Net> v;
@@ -217,6 +235,7 @@ void BM_MemoryStreamFloor(benchmark::State& state) {
 BENCHMARK_CAPTURE(BM_LstmStep, best, robustcap::nn::best_kernel_path())
     ->Arg(64)->Arg(512)->Arg(1024)->Arg(1280)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_LstmStep, portable, KernelPath::kPortable)->Arg(1280)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_LstmStepBatch)->Args({1280, 1})->Args({1280, 4})->Args({1280, 16})->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_MemoryStreamFloor)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_PaperNetsStep, best, robustcap::nn::best_kernel_path())->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_PaperNetsStep, portable, KernelPath::kPortable)->Unit(benchmark::kMillisecond);

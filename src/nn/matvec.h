@@ -14,4 +14,12 @@ void matvec(const PackedMatrix& w, const float* x, const float* bias, float* y) 
 // The same with an explicit path (tests); `path` must be supported.
 void matvec(KernelPath path, const PackedMatrix& w, const float* x, const float* bias, float* y) noexcept;
 
+// The same product for `count` input vectors with one pass over W from memory: each block of
+// kBlockRows rows (a few tens of KB) is read from memory once and then from cache for every
+// further vector. y_k[r] has the same bits as matvec(w, x_k, bias, y_k).
+void matvec_batch(const PackedMatrix& w, const float* const* xs, int count, const float* bias,
+                  float* const* ys) noexcept;
+void matvec_batch(KernelPath path, const PackedMatrix& w, const float* const* xs, int count, const float* bias,
+                  float* const* ys) noexcept;
+
 }  // namespace robustcap::nn::detail

@@ -321,6 +321,60 @@ void step(const RecurrentNet& net, RecurrentState& state, std::span<const float>
   detail::matvec(m.linear2.weight, buffer + layout.xh.back() + top.h_column, m.linear2.bias.data(), out.data());
 }
 
+void step_batch(const RecurrentNet& net, std::span<RecurrentState* const> states, std::span<const float> in,
+                std::span<float> out) {
+  const RecurrentNet::Impl& m = net.impl();
+  const std::size_t count = states.size();
+  if (in.size() != count * static_cast<std::size_t>(m.input_size)) precondition_failed("step_batch: in.size() != B * input_size()");
+  if (out.size() != count * static_cast<std::size_t>(m.output_size)) {
+    precondition_failed("step_batch: out.size() != B * output_size()");
+  }
+  for (std::size_t b = 0; b < count; ++b) {
+    if (states[b] == nullptr || &states[b]->net() != &m) precondition_failed("step_batch: a state was made for another net");
+    for (std::size_t a = 0; a < b; ++a) {
+      if (states[a] == states[b]) precondition_failed("step_batch: the same state twice");
+    }
+  }
+  const auto& layout = m.layout;
+  const int h = m.hidden_size;
+  // Pointer tables on the stack: no allocation per step.
+  const float* xs[kMaxStepBatch];
+  float* ys[kMaxStepBatch];
+  for (std::size_t first = 0; first < count; first += kMaxStepBatch) {
+    const int n = static_cast<int>(std::min<std::size_t>(kMaxStepBatch, count - first));
+    auto buffer = [&](int k) { return states[first + k]->buffer(); };
+
+    for (int k = 0; k < n; ++k) {
+      const float* src = in.data() + (first + k) * m.input_size;
+      std::copy(src, src + m.input_size, buffer(k) + layout.input);
+      xs[k] = buffer(k) + layout.input;
+      ys[k] = buffer(k) + layout.xh[0];
+    }
+    detail::matvec_batch(m.linear1.weight, xs, n, m.linear1.bias.data(), ys);
+    for (int k = 0; k < n; ++k) relu_in_place(ys[k], h);
+
+    for (std::size_t l = 0; l < m.lstm.size(); ++l) {
+      const LstmLayer& layer = m.lstm[l];
+      for (int k = 0; k < n; ++k) {
+        xs[k] = buffer(k) + layout.xh[l];
+        ys[k] = buffer(k) + layout.gates;
+      }
+      detail::matvec_batch(layer.fused, xs, n, layer.bias.data(), ys);
+      for (int k = 0; k < n; ++k) {
+        float* h_l = buffer(k) + layout.xh[l] + layer.h_column;
+        detail::lstm_gates(ys[k], h, buffer(k) + layout.c[l], h_l);
+        if (l + 1 < m.lstm.size()) std::copy(h_l, h_l + h, buffer(k) + layout.xh[l + 1]);
+      }
+    }
+    const LstmLayer& top = m.lstm.back();
+    for (int k = 0; k < n; ++k) {
+      xs[k] = buffer(k) + layout.xh.back() + top.h_column;
+      ys[k] = out.data() + (first + k) * m.output_size;
+    }
+    detail::matvec_batch(m.linear2.weight, xs, n, m.linear2.bias.data(), ys);
+  }
+}
+
 void set_state_from_init_net(const RecurrentNet& net, RecurrentState& state, std::span<const float> joints) {
   const RecurrentNet::Impl& m = net.impl();
   if (&state.net() != &m) precondition_failed("set_state_from_init_net: the state was made for another net");

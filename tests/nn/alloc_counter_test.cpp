@@ -27,7 +27,7 @@ TEST(AllocCounter, CountsAllocationsOfThisThread) {
   EXPECT_EQ(counter.deallocations(), 1);
 }
 
-TEST(AllocCounter, StepAndInitNetAllocateNothing) {
+TEST(AllocCounter, StepStepBatchAndInitNetAllocateNothing) {
   const BlockShape shape{37, 45, 11, 2, {69, 24, 40}};
   const RecurrentNet net = RecurrentNet::from_tensors(random_block_tensors(shape, "net", 5), "net");
   RecurrentState state(net);
@@ -35,6 +35,11 @@ TEST(AllocCounter, StepAndInitNetAllocateNothing) {
   std::vector<float> out(net.output_size());
   std::vector<float> joints(net.init_input_size(), -0.5f);
   step(net, state, in, out);  // the first call may initialise the kernel choice
+  // step_batch over more streams than one pass takes.
+  std::vector<RecurrentState> batch(kMaxStepBatch + 2, RecurrentState(net));
+  std::vector<RecurrentState*> batch_states;
+  for (auto& s : batch) batch_states.push_back(&s);
+  std::vector<float> batch_in(batch.size() * net.input_size(), 0.5f), batch_out(batch.size() * net.output_size());
 
   for (KernelPath path : {KernelPath::kPortable, KernelPath::kAvx2, KernelPath::kAvx512}) {
     if (!kernel_path_supported(path)) continue;
@@ -45,6 +50,7 @@ TEST(AllocCounter, StepAndInitNetAllocateNothing) {
       in[t % in.size()] = 0.01f * static_cast<float>(t);
       step(net, state, in, out);
       if (t % 50 == 25) set_state_from_init_net(net, state, joints);
+      step_batch(net, batch_states, batch_in, batch_out);
     }
     state.reset();
     const auto allocations = counter.allocations();

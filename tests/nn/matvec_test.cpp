@@ -117,6 +117,39 @@ TEST(Matvec, ColumnGroupsComputeFusedProduct) {
   }
 }
 
+TEST(MatvecBatch, EachVectorGetsTheBitsOfASingleProduct) {
+  std::mt19937 rng(9);
+  const int rows = 45, cols = 90;
+  const auto w = random_vector(rows * cols, rng);
+  const auto bias = random_vector(rows, rng);
+  PackedMatrix m(rows, round_up(cols, kLanes));
+  m.set_columns(w.data(), cols, 0);
+  for (int count : {1, 2, 3, 5}) {
+    std::vector<std::vector<float>> x(count), y(count), single(count);
+    std::vector<const float*> xs;
+    std::vector<float*> ys;
+    for (int v = 0; v < count; ++v) {
+      x[v] = random_vector(m.padded_cols(), rng);
+      std::fill(x[v].begin() + cols, x[v].end(), 0.0f);
+      single[v].resize(rows);
+      matvec(KernelPath::kPortable, m, x[v].data(), bias.data(), single[v].data());
+      xs.push_back(x[v].data());
+    }
+    for (KernelPath path : supported_paths()) {
+      ys.clear();
+      for (int v = 0; v < count; ++v) {
+        y[v].assign(rows, -1.0f);
+        ys.push_back(y[v].data());
+      }
+      matvec_batch(path, m, xs.data(), count, bias.data(), ys.data());
+      for (int v = 0; v < count; ++v) {
+        EXPECT_EQ(std::memcmp(y[v].data(), single[v].data(), rows * sizeof(float)), 0)
+            << to_string(path) << " count " << count << " vector " << v;
+      }
+    }
+  }
+}
+
 TEST(KernelPath, NamesRoundTrip) {
   for (auto p : {KernelPath::kPortable, KernelPath::kAvx2, KernelPath::kAvx512}) {
     EXPECT_EQ(parse_kernel_path(to_string(p)), p);

@@ -211,6 +211,47 @@ TEST(RecurrentState, CopyIsASnapshot) {
   EXPECT_EQ(std::memcmp(out.data(), out_copy.data(), out.size() * sizeof(float)), 0);
 }
 
+TEST(StepBatch, SameBitsAsOneStepPerStream) {
+  const Fixture f = load_fixture("lstm_h45.npz");
+  const RecurrentNet net = RecurrentNet::from_tensors(f.tensors, "net");
+  const KernelPath before = active_kernel_path();
+  for (KernelPath path : supported_paths()) {
+    set_kernel_path(path);
+    for (int streams : {1, 3, kMaxStepBatch + 3}) {
+      SCOPED_TRACE(std::string(to_string(path)) + " streams " + std::to_string(streams));
+      std::vector<RecurrentState> batched, single;
+      for (int b = 0; b < streams; ++b) {
+        batched.emplace_back(net);
+        single.emplace_back(net);
+      }
+      std::vector<RecurrentState*> pointers;
+      for (auto& s : batched) pointers.push_back(&s);
+      std::vector<float> in(streams * f.input_size), out(streams * f.output_size), out_single(f.output_size);
+      for (int t = 0; t < 8; ++t) {
+        for (int b = 0; b < streams; ++b) {
+          for (int i = 0; i < f.input_size; ++i) {
+            in[b * f.input_size + i] = f.inputs[((t + b) % f.steps) * f.input_size + i] * (1.0f + 0.1f * b);
+          }
+        }
+        if (t == 4) {  // streams diverge in state too
+          set_state_from_init_net(net, batched[0], f.feedback_joints);
+          set_state_from_init_net(net, single[0], f.feedback_joints);
+        }
+        step_batch(net, pointers, in, out);
+        for (int b = 0; b < streams; ++b) {
+          step(net, single[b], std::span<const float>(in.data() + b * f.input_size, f.input_size), out_single);
+          ASSERT_EQ(std::memcmp(out_single.data(), out.data() + b * f.output_size, f.output_size * sizeof(float)), 0)
+              << "step " << t << " stream " << b;
+        }
+      }
+      for (int b = 0; b < streams; ++b) {
+        ASSERT_EQ(std::memcmp(batched[b].c(1).data(), single[b].c(1).data(), net.hidden_size() * sizeof(float)), 0);
+      }
+    }
+  }
+  set_kernel_path(before);
+}
+
 TEST(BlockShape, PaperParameterCountsMatchSpec) {
   // spec §3.5: rnn2 6,935,621; rnn3 4,276,739; rnn4 26,543,429; rnn6 17,043,459; rnn7 4,349,072;
   // rnn8 4,276,226; total 63,424,546.

@@ -84,6 +84,13 @@ class RecurrentState {
 // Preconditions (checked; a violation is a programming error and aborts with a message):
 // in.size() == input_size(), out.size() == output_size(), state made for this net.
 void step(const RecurrentNet& net, RecurrentState& state, std::span<const float> in, std::span<float> out);
+// Offline throughput: one step of B = states.size() independent streams, each weight block read
+// from memory once for up to kMaxStepBatch streams (larger B runs in passes of that many). Gives
+// the same bits as B calls of step(). in is [B, input_size] and out [B, output_size], row-major.
+// Preconditions (checked, abort): sizes as stated, every state made for this net, no state twice.
+inline constexpr int kMaxStepBatch = 16;
+void step_batch(const RecurrentNet& net, std::span<RecurrentState* const> states, std::span<const float> in,
+                std::span<float> out);
 // Spec §3.2 feedback: z = init_net(joints) (69 values); h[l] = z[l*H : (l+1)*H],
 // c[l] = z[L*H + l*H : ...]. Preconditions (checked, abort): has_init_net(),
 // joints.size() == init_input_size(), state made for this net.
