@@ -40,7 +40,14 @@ robustcap_add_layer(synth DEPS motion)
 robustcap_add_layer(nn DEPS io)
 robustcap_add_layer(fusion DEPS nn body)
 robustcap_add_layer(eval DEPS fusion synth)
-robustcap_add_layer(live DEPS eval)
+# HTTP and WebSocket of `robustcap serve` (Debian libcivetweb-dev). Debian's civetweb CMake config
+# names a /usr/bin/civetweb the package does not ship, so the library is found directly.
+find_path(CIVETWEB_INCLUDE_DIR civetweb.h REQUIRED)
+find_library(CIVETWEB_LIBRARY civetweb REQUIRED)
+add_library(robustcap_civetweb INTERFACE)
+target_include_directories(robustcap_civetweb SYSTEM INTERFACE ${CIVETWEB_INCLUDE_DIR})
+target_link_libraries(robustcap_civetweb INTERFACE ${CIVETWEB_LIBRARY} ${CMAKE_DL_LIBS})
+robustcap_add_layer(live DEPS eval PRIVATE_DEPS robustcap_civetweb)
 
 add_library(robustcap_core INTERFACE)
 target_link_libraries(robustcap_core INTERFACE robustcap::live)
