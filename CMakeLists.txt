@@ -48,6 +48,8 @@ add_library(robustcap_civetweb INTERFACE)
 target_include_directories(robustcap_civetweb SYSTEM INTERFACE ${CIVETWEB_INCLUDE_DIR})
 target_link_libraries(robustcap_civetweb INTERFACE ${CIVETWEB_LIBRARY} ${CMAKE_DL_LIBS})
 robustcap_add_layer(live DEPS eval PRIVATE_DEPS robustcap_civetweb)
+# three.js inside the eval report (cmake/RobustcapWebAssets.cmake).
+include(RobustcapWebAssets)
 
 add_library(robustcap_core INTERFACE)
 target_link_libraries(robustcap_core INTERFACE robustcap::live)

@@ -14,6 +14,7 @@ packages=(
   libtorch-dev libopenblas0-openmp
   python3 python3-numpy python3-torch
   libcivetweb-dev ffmpeg chromium
+  nodejs npm
 )
 
 missing=()
@@ -33,6 +34,12 @@ if ((${#missing[@]})); then
     $sudo apt-get update -qq
     $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}"
   fi
+fi
+
+# three.js (embedded into the eval report at build time) and playwright-core (the headless report
+# check) come from npm; install them once, before CMake looks for web/node_modules.
+if [[ ! -d web/node_modules ]]; then
+  (cd web && npm ci --no-audit --no-fund)
 fi
 
 build_dir=${ROBUSTCAP_BUILD_DIR:-build}
