@@ -19,6 +19,25 @@ namespace robustcap::nn::detail {
 
 namespace {
 
+// Software prefetch distance, in floats (8 KB ahead of the chunk being read). The hardware
+// prefetchers alone left the AVX-512 kernel at ~1.4-1.6x the read-sum floor on the development
+// machine (AMD EPYC, 1 thread); one prefetch per cache line 8 KB ahead brought it to ~1.2x.
+// Prefetching past the end of the matrix is harmless (a prefetch never faults).
+// ROBUSTCAP_NN_PREFETCH_FLOATS=0 at compile time switches it off (for A/B measurements).
+#ifndef ROBUSTCAP_NN_PREFETCH_FLOATS
+#define ROBUSTCAP_NN_PREFETCH_FLOATS 2048
+#endif
+constexpr int kPrefetchFloats = ROBUSTCAP_NN_PREFETCH_FLOATS;
+
+inline void prefetch_chunk(const float* p) noexcept {
+#if defined(__GNUC__)
+  if constexpr (kPrefetchFloats > 0)
+    for (int r = 0; r < kBlockRows; ++r) __builtin_prefetch(p + kPrefetchFloats + r * kLanes, 0, 3);
+#else
+  (void)p;
+#endif
+}
+
 // The lane reduction shared by all paths: lanes[j] += lanes[j + w] for w = 8, 4, 2, 1.
 inline float reduce_lanes(float* lanes) noexcept {
   for (int width = kLanes / 2; width >= 1; width /= 2) {
@@ -34,6 +53,7 @@ void matvec_portable(const PackedMatrix& w, const float* x, const float* bias, f
     float acc[kBlockRows][kLanes] = {};
     for (int k = 0; k < chunks; ++k) {
       const float* xk = x + k * kLanes;
+      prefetch_chunk(p);
       for (int r = 0; r < kBlockRows; ++r) {
         for (int j = 0; j < kLanes; ++j) acc[r][j] += p[r * kLanes + j] * xk[j];
       }
@@ -57,6 +77,7 @@ void matvec_batch_portable(const PackedMatrix& w, const float* const* xs, int co
       float acc[kBlockRows][kLanes] = {};
       for (int k = 0; k < chunks; ++k) {
         const float* xk = xs[v] + k * kLanes;
+        if (v == 0) prefetch_chunk(p);
         for (int r = 0; r < kBlockRows; ++r) {
           for (int j = 0; j < kLanes; ++j) acc[r][j] += p[r * kLanes + j] * xk[j];
         }
@@ -82,6 +103,7 @@ __attribute__((always_inline)) inline void matvec_vector_body(const PackedMatrix
     for (int k = 0; k < chunks; ++k) {
       V16 xk;
       std::memcpy(&xk, x + k * kLanes, sizeof(xk));  // input need not be aligned; it sits in L1
+      prefetch_chunk(p);
       for (int r = 0; r < kBlockRows; ++r) {
         const V16 wr = *reinterpret_cast<const V16*>(p + r * kLanes);  // 64-byte aligned by packing
         acc[r] += wr * xk;
@@ -110,6 +132,7 @@ __attribute__((always_inline)) inline void matvec_batch_group(const float* block
   for (int k = 0; k < chunks; ++k) {
     V16 xk[kGroup];
     for (int g = 0; g < kGroup; ++g) std::memcpy(&xk[g], xs[g] + k * kLanes, sizeof(V16));
+    prefetch_chunk(p);
     for (int r = 0; r < kBlockRows; ++r) {
       const V16 wr = *reinterpret_cast<const V16*>(p + r * kLanes);
       for (int g = 0; g < kGroup; ++g) acc[g][r] += wr * xk[g];
