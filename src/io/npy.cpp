@@ -179,11 +179,16 @@ ParsedDescr parse_descr(const std::string& descr, std::string_view name) {
       if (width == 8) return {DType::kF8, 8};
       break;
     case 'i':
+      if (width == 1) return {DType::kI1, 1};
+      if (width == 2) return {DType::kI2, 2};
       if (width == 4) return {DType::kI4, 4};
       if (width == 8) return {DType::kI8, 8};
       break;
     case 'u':
       if (width == 1) return {DType::kU1, 1};
+      if (width == 2) return {DType::kU2, 2};
+      if (width == 4) return {DType::kU4, 4};
+      if (width == 8) return {DType::kU8, 8};
       break;
     case 'b':
       if (width == 1) return {DType::kB1, 1};
@@ -232,6 +237,11 @@ std::vector<Out> convert(const NpyArray& a, std::string_view what) {
     case DType::kI4: convert_numeric<std::int32_t>(a, out); break;
     case DType::kI8: convert_numeric<std::int64_t>(a, out); break;
     case DType::kU1: convert_numeric<std::uint8_t>(a, out); break;
+    case DType::kI1: convert_numeric<std::int8_t>(a, out); break;
+    case DType::kI2: convert_numeric<std::int16_t>(a, out); break;
+    case DType::kU2: convert_numeric<std::uint16_t>(a, out); break;
+    case DType::kU4: convert_numeric<std::uint32_t>(a, out); break;
+    case DType::kU8: convert_numeric<std::uint64_t>(a, out); break;
     case DType::kB1: {
       out.resize(a.size());
       for (std::size_t i = 0; i < a.size(); ++i) out[i] = a.data[i] != 0 ? Out{1} : Out{0};
@@ -269,6 +279,11 @@ std::string_view to_string(DType dtype) noexcept {
     case DType::kI8: return "<i8";
     case DType::kU1: return "|u1";
     case DType::kB1: return "|b1";
+    case DType::kI1: return "|i1";
+    case DType::kI2: return "<i2";
+    case DType::kU2: return "<u2";
+    case DType::kU4: return "<u4";
+    case DType::kU8: return "<u8";
     case DType::kUnicode: return "<U";
     case DType::kBytes: return "|S";
   }

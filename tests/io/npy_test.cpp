@@ -281,6 +281,30 @@ TEST(NpyMalformed, InMemoryHeaders) {
   expect_error([&] { parse_npy({}, "m.npy"); }, ErrorKind::kFormat, {"m.npy: truncated"});
 }
 
+// The other integer widths, as np.save writes them (SMPL conversions store faces as <u4).
+TEST(Npy, OtherIntegerWidthsReadAsNumbers) {
+  auto npy = [](const std::string& descr, std::vector<std::uint8_t> payload) {
+    std::string header = "{'descr': '" + descr + "', 'fortran_order': False, 'shape': (2,), }";
+    header.resize(117, ' ');
+    header += '\n';
+    std::vector<std::uint8_t> bytes = {0x93, 'N', 'U', 'M', 'P', 'Y', 1, 0,
+                                       static_cast<std::uint8_t>(header.size()), 0};
+    bytes.insert(bytes.end(), header.begin(), header.end());
+    bytes.insert(bytes.end(), payload.begin(), payload.end());
+    return bytes;
+  };
+  const NpyArray u4 = parse_npy(npy("<u4", {0xff, 0xff, 0xff, 0xff, 7, 0, 0, 0}), "f.npy");
+  EXPECT_EQ(u4.descr(), "<u4");
+  EXPECT_EQ(u4.to_i64(), (std::vector<std::int64_t>{4294967295LL, 7}));
+  const NpyArray i2 = parse_npy(npy("<i2", {0xfe, 0xff, 3, 0}), "f.npy");
+  EXPECT_EQ(i2.to_i64(), (std::vector<std::int64_t>{-2, 3}));
+  const NpyArray u2 = parse_npy(npy("<u2", {0xfe, 0xff, 3, 0}), "f.npy");
+  EXPECT_EQ(u2.to_f32(), (std::vector<float>{65534.0f, 3.0f}));
+  const NpyArray i1 = parse_npy(npy("|i1", {0xff, 5}), "f.npy");
+  EXPECT_EQ(i1.to_i64(), (std::vector<std::int64_t>{-1, 5}));
+  expect_error([&] { parse_npy(npy("<u4", {1, 0, 0}), "f.npy"); }, ErrorKind::kFormat, {"f.npy"});
+}
+
 TEST(NpzMalformed, CorruptAndTruncatedArchivesAndMissingFiles) {
   const std::string corrupt = data_path("io/broken_corrupt.npz").string();
   expect_error([&] { read_npz(corrupt); }, ErrorKind::kFormat, {corrupt + ": f4.npy: corrupt zip entry"});

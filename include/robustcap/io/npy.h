@@ -1,7 +1,7 @@
 #pragma once
 // NumPy .npy arrays and .npz archives (stored and deflate entries, through libzip).
 //
-// Supported dtypes: <f4 <f8 <i4 <i8 |u1 |b1, <U (UTF-32 code points) and |S (bytes) strings; 0-d
+// Supported dtypes: <f4 <f8 <i4 <i8 |u1 |b1 (and |i1 <i2 <u2 <u4 <u8), <U (UTF-32 code points) and |S (bytes) strings; 0-d
 // arrays; C order (Fortran-order files are transposed to C order on read). Every error names the
 // file and the entry: "poses.npz: trans is [10,2], expected [T,3]".
 #include <cstddef>
@@ -16,7 +16,8 @@
 
 namespace robustcap::io {
 
-enum class DType : std::uint8_t { kF4, kF8, kI4, kI8, kU1, kB1, kUnicode, kBytes };
+// kI1..kU8: the other integer widths (SMPL conversions often store faces as <u4).
+enum class DType : std::uint8_t { kF4, kF8, kI4, kI8, kU1, kB1, kUnicode, kBytes, kI1, kI2, kU2, kU4, kU8 };
 std::string_view to_string(DType dtype) noexcept;  // numpy descr, e.g. "<f4", "<U7"-style without width
 
 // One array: raw little-endian, C-order bytes plus dtype and shape.
