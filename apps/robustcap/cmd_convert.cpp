@@ -1,0 +1,73 @@
+// robustcap convert: any motion reader to any motion writer, by extension, with resampling.
+#include <cstdio>
+#include <string>
+
+#include "command_registry.h"
+#include "robustcap/base/error.h"
+#include "robustcap/body/body_model.h"
+#include "robustcap/motion/motion_file.h"
+#include "robustcap/motion/resample.h"
+
+namespace robustcap::cli {
+namespace {
+
+struct ConvertArgs {
+  std::string input;
+  std::string output;
+  double fps = 60.0;
+  std::string unit = "auto";
+  bool keep_rest_frame = false;
+  std::string body;
+  std::string asf;
+  bool quiet = false;
+};
+
+int run_convert(const ConvertArgs& args) {
+  motion::LoadOptions options;
+  if (!motion::parse_length_unit(args.unit, options.unit)) {
+    throw Error(ErrorKind::kUsage, "--unit: expected metres, cm, mm, inches, cmu or auto, got '" + args.unit + "'");
+  }
+  if (!(args.fps > 0)) throw Error(ErrorKind::kUsage, "--fps: expected a rate > 0, got " + std::to_string(args.fps));
+  options.keep_rest_frame = args.keep_rest_frame;
+  options.asf = args.asf;
+  const body::BodyModel body = args.body.empty() ? body::BodyModel::default_body() : body::BodyModel::load_smpl_npz(args.body);
+  motion::LoadReport report;
+  const motion::Motion source = motion::load_motion(args.input, body, options, &report);
+  const motion::Motion out = motion::resample(source, args.fps);
+  motion::save_motion(args.output, out, body);
+  if (!args.quiet) {
+    std::printf("read %s (%s", args.input.c_str(), report.kind.c_str());
+    if (!report.flavour.empty()) std::printf(", %s", report.flavour.c_str());
+    if (!report.unit.empty()) std::printf(", unit %s", report.unit.c_str());
+    if (report.dropped_rest_frame) std::printf(", rest-pose first frame dropped");
+    std::printf("): %d frames at %g fps\n", source.frames(), source.fps);
+    std::printf("wrote %s: %d frames at %g fps, %.4f s\n", args.output.c_str(), out.frames(), out.fps, out.duration_s());
+  }
+  return 0;
+}
+
+const CommandRegistration registration(
+    "convert", 20, [](CLI::App& app) -> RunFunction {
+      auto args = std::make_shared<ConvertArgs>();
+      app.description(
+          "Convert a motion file to another format, retargeted onto the 24-joint body and resampled.\n"
+          "Readers by extension: .bvh (CMU MotionBuilder v1/v2, CMU 3ds Max, SMPL-named), .amc (with its\n"
+          ".asf), .npz (AMASS layout). Writers: .bvh (SMPL joint names) and .npz (AMASS layout, Z-up).");
+      app.add_option("input", args->input, "Motion file to read (.bvh, .amc or AMASS .npz)")->required();
+      app.add_option("-o,--output", args->output, "File to write (.bvh or .npz), chosen by extension")->required();
+      app.add_option("--fps", args->fps, "Output frame rate in Hz; rotations slerped, positions interpolated")
+          ->capture_default_str();
+      app.add_option("--unit", args->unit,
+                     "Length unit of the source skeleton: metres, cm, mm, inches, cmu (1/0.45 inch) or auto "
+                     "(guessed from the skeleton's height; an .asf's own :units)")
+          ->capture_default_str();
+      app.add_flag("--keep-rest-frame", args->keep_rest_frame,
+                   "Keep a MotionBuilder rest-pose first frame (dropped by default: it is not motion)");
+      app.add_option("--body", args->body, "SMPL model .npz to retarget onto (default: the built-in mean body)");
+      app.add_option("--asf", args->asf, "Skeleton for an .amc input (default: the .asf beside it)");
+      app.add_flag("-q,--quiet", args->quiet, "Print nothing on success");
+      return [args] { return run_convert(*args); };
+    });
+
+}  // namespace
+}  // namespace robustcap::cli

@@ -1,0 +1,88 @@
+// robustcap info: what a motion or array file holds.
+#include <cstdio>
+#include <string>
+
+#include "command_registry.h"
+#include "robustcap/base/error.h"
+#include "robustcap/body/body_model.h"
+#include "robustcap/io/asf_amc.h"
+#include "robustcap/io/bvh.h"
+#include "robustcap/io/npy.h"
+#include "robustcap/motion/amass.h"
+#include "robustcap/motion/motion_file.h"
+#include "robustcap/motion/retarget.h"
+#include "robustcap/motion/source_skeleton.h"
+
+namespace robustcap::cli {
+namespace {
+
+std::string extension_of(const std::filesystem::path& p) {
+  std::string ext = p.extension().string();
+  for (char& c : ext) {
+    if (c >= 'A' && c <= 'Z') c = static_cast<char>(c - 'A' + 'a');
+  }
+  return ext;
+}
+
+void print_clip(int frames, double fps) {
+  std::printf("frames: %d\nfps: %g\nduration_s: %.6f\n", frames, fps, frames > 0 ? (frames - 1) / fps : 0.0);
+}
+
+int run_info(const std::string& path, const std::string& asf) {
+  const std::filesystem::path file(path);
+  const std::string ext = extension_of(file);
+  if (ext == ".bvh") {
+    const io::BvhFile bvh = io::read_bvh(file);
+    std::printf("kind: bvh\n");
+    print_clip(bvh.frames, bvh.fps());
+    const motion::SourceSkeleton source = motion::source_from_bvh(bvh, {.unit = motion::LengthUnit::kAuto, .keep_rest_frame = true});
+    std::printf("joints: %d\nchannels: %d\n", source.joints(), bvh.channel_count);
+    try {
+      std::printf("flavour: %s\n", std::string(motion::to_string(motion::detect_flavour(source))).c_str());
+    } catch (const Error&) {
+      std::printf("flavour: unknown\n");
+    }
+    std::printf("unit: %s\n", source.unit_description.c_str());
+    std::printf("rest_pose_first_frame: %s\n", motion::is_rest_pose_frame(bvh, 0) ? "yes" : "no");
+  } else if (ext == ".asf") {
+    const io::AsfSkeleton skeleton = io::read_asf(file);
+    std::printf("kind: asf\nname: %s\nbones: %zu\nlength_unit: %g\nangles: %s\n", skeleton.name.c_str(),
+                skeleton.bones.size(), skeleton.length_unit, skeleton.angles_in_degrees ? "deg" : "rad");
+  } else if (ext == ".amc") {
+    motion::LoadOptions options;
+    options.asf = asf;
+    const motion::Motion m = motion::load_motion(file, body::BodyModel::default_body(), options);
+    std::printf("kind: amc\n");
+    print_clip(m.frames(), m.fps);
+    std::printf("joints: 24\nflavour: cmu-asf\n");
+  } else if (ext == ".npz") {
+    const io::NpzFile npz = io::read_npz(file);
+    std::printf("kind: npz\narrays: %zu\n", npz.entries().size());
+    for (const auto& [name, array] : npz.entries()) {
+      std::printf("  %s: %s %s\n", name.c_str(), array.descr().c_str(), array.shape_text().c_str());
+    }
+    if (motion::is_amass_layout(npz)) {
+      const motion::Motion m = motion::motion_from_amass(npz, body::BodyModel::default_body());
+      std::printf("layout: amass\n");
+      print_clip(m.frames(), m.fps);
+      std::printf("joints: 24\n");
+    }
+  } else {
+    throw Error(ErrorKind::kUsage, path + ": expected a .bvh, .asf, .amc or .npz file, got '" + ext + "'");
+  }
+  return 0;
+}
+
+const CommandRegistration registration("info", 21, [](CLI::App& app) -> RunFunction {
+  auto path = std::make_shared<std::string>();
+  auto asf = std::make_shared<std::string>();
+  app.description(
+      "Describe a motion or array file: kind, frames, rate, duration, joints and skeleton flavour;\n"
+      "for any .npz every array's name, dtype and shape (and the clip when it is AMASS layout).");
+  app.add_option("file", *path, "File to describe (.bvh, .asf, .amc or .npz)")->required();
+  app.add_option("--asf", *asf, "Skeleton for an .amc file (default: the .asf beside it)");
+  return [path, asf] { return run_info(*path, *asf); };
+});
+
+}  // namespace
+}  // namespace robustcap::cli

@@ -1,0 +1,274 @@
+#include "robustcap/motion/retarget.h"
+
+#include <cmath>
+#include <string>
+
+#include "robustcap/base/error.h"
+#include "robustcap/body/kinematics.h"
+
+namespace robustcap::motion {
+namespace {
+
+using body::Joint;
+using body::index;
+
+// Builds a table from {body joint, source name} pairs.
+std::array<std::string_view, body::kNumJoints> table(std::initializer_list<std::pair<Joint, std::string_view>> rows) {
+  std::array<std::string_view, body::kNumJoints> t{};
+  for (const auto& [joint, name] : rows) t[index(joint)] = name;
+  return t;
+}
+
+std::vector<FlavourMapping> make_mappings() {
+  std::vector<FlavourMapping> m;
+  // CMU MotionBuilder conversions: LeftShoulder = collar, LeftArm = upper arm. Neck1 (mid-neck)
+  // stands for SMPL's neck because Neck sits at Spine1's position (zero offset) and would give the
+  // upper spine no direction; LFingers/LeftHandIndex1 stand for the hand for the same reason.
+  auto motionbuilder = [](std::string_view left_fingers, std::string_view right_fingers) {
+    return table({{Joint::kPelvis, "Hips"},         {Joint::kLeftHip, "LeftUpLeg"},     {Joint::kRightHip, "RightUpLeg"},
+                  {Joint::kSpine1, "LowerBack"},    {Joint::kLeftKnee, "LeftLeg"},      {Joint::kRightKnee, "RightLeg"},
+                  {Joint::kSpine2, "Spine"},        {Joint::kLeftAnkle, "LeftFoot"},    {Joint::kRightAnkle, "RightFoot"},
+                  {Joint::kSpine3, "Spine1"},       {Joint::kLeftFoot, "LeftToeBase"},  {Joint::kRightFoot, "RightToeBase"},
+                  {Joint::kNeck, "Neck1"},          {Joint::kLeftCollar, "LeftShoulder"}, {Joint::kRightCollar, "RightShoulder"},
+                  {Joint::kHead, "Head"},           {Joint::kLeftShoulder, "LeftArm"},  {Joint::kRightShoulder, "RightArm"},
+                  {Joint::kLeftElbow, "LeftForeArm"}, {Joint::kRightElbow, "RightForeArm"}, {Joint::kLeftWrist, "LeftHand"},
+                  {Joint::kRightWrist, "RightHand"}, {Joint::kLeftHand, left_fingers}, {Joint::kRightHand, right_fingers}});
+  };
+  m.push_back({SkeletonFlavour::kCmuMotionBuilderV2, motionbuilder("LeftHandIndex1", "RightHandIndex1"),
+               {"LeftUpLeg", "LeftArm"},
+               {"LHipJoint", "RHipJoint", "Neck", "LeftFingerBase", "RightFingerBase", "LThumb", "RThumb"}});
+  m.push_back({SkeletonFlavour::kCmuMotionBuilderV1, motionbuilder("LFingers", "RFingers"),
+               {"LeftUpLeg", "LeftArm"},
+               {"LHipJoint", "RHipJoint", "Neck", "LeftFingerBase", "RightFingerBase", "LThumb", "RThumb"}});
+  // 3ds Max style: LeftCollar = collar, LeftShoulder = upper arm; lowerneck has a zero offset.
+  m.push_back({SkeletonFlavour::kCmu3dsMax,
+               table({{Joint::kPelvis, "Hips"},        {Joint::kLeftHip, "LeftHip"},       {Joint::kRightHip, "RightHip"},
+                      {Joint::kSpine1, "lowerback"},   {Joint::kLeftKnee, "LeftKnee"},     {Joint::kRightKnee, "RightKnee"},
+                      {Joint::kSpine2, "Chest"},       {Joint::kLeftAnkle, "LeftAnkle"},   {Joint::kRightAnkle, "RightAnkle"},
+                      {Joint::kSpine3, "Chest2"},      {Joint::kLeftFoot, "LeftToe"},      {Joint::kRightFoot, "RightToe"},
+                      {Joint::kNeck, "Neck"},          {Joint::kLeftCollar, "LeftCollar"}, {Joint::kRightCollar, "RightCollar"},
+                      {Joint::kHead, "Head"},          {Joint::kLeftShoulder, "LeftShoulder"}, {Joint::kRightShoulder, "RightShoulder"},
+                      {Joint::kLeftElbow, "LeftElbow"}, {Joint::kRightElbow, "RightElbow"}, {Joint::kLeftWrist, "LeftWrist"},
+                      {Joint::kRightWrist, "RightWrist"}, {Joint::kLeftHand, "LFingers"}, {Joint::kRightHand, "RFingers"}}),
+               {"LeftCollar", "LeftHip"},
+               {"LHipJoint", "RHipJoint", "lowerneck", "lhand", "rhand", "LThumb", "RThumb"}});
+  // CMU ASF: one joint per bone at the bone's start.
+  m.push_back({SkeletonFlavour::kCmuAsf,
+               table({{Joint::kPelvis, "root"},       {Joint::kLeftHip, "lfemur"},      {Joint::kRightHip, "rfemur"},
+                      {Joint::kSpine1, "lowerback"},  {Joint::kLeftKnee, "ltibia"},     {Joint::kRightKnee, "rtibia"},
+                      {Joint::kSpine2, "upperback"},  {Joint::kLeftAnkle, "lfoot"},     {Joint::kRightAnkle, "rfoot"},
+                      {Joint::kSpine3, "thorax"},     {Joint::kLeftFoot, "ltoes"},      {Joint::kRightFoot, "rtoes"},
+                      {Joint::kNeck, "lowerneck"},    {Joint::kLeftCollar, "lclavicle"}, {Joint::kRightCollar, "rclavicle"},
+                      {Joint::kHead, "head"},         {Joint::kLeftShoulder, "lhumerus"}, {Joint::kRightShoulder, "rhumerus"},
+                      {Joint::kLeftElbow, "lradius"}, {Joint::kRightElbow, "rradius"},  {Joint::kLeftWrist, "lwrist"},
+                      {Joint::kRightWrist, "rwrist"}, {Joint::kLeftHand, "lhand"},      {Joint::kRightHand, "rhand"}}),
+               {"lfemur", "lhumerus"},
+               {"lhipjoint", "rhipjoint", "upperneck", "lfingers", "rfingers", "lthumb", "rthumb"}});
+  // SMPL-named skeletons (what robustcap's BVH writer produces).
+  std::array<std::string_view, body::kNumJoints> smpl{};
+  for (int j = 0; j < body::kNumJoints; ++j) smpl[j] = body::joint_name(j);
+  m.push_back({SkeletonFlavour::kSmpl, smpl, {}, {}});
+  return m;
+}
+
+// Shortest-arc rotation taking unit vector a to unit vector b.
+Mat3d shortest_arc(const Vec3d& a, const Vec3d& b) {
+  const Vec3d axis = a.cross(b);
+  const double s = axis.norm();
+  const double c = a.dot(b);
+  if (s < 1e-12) {
+    if (c > 0) return Mat3d::Identity();
+    // Opposite: half-turn about any axis perpendicular to a.
+    Vec3d perp = a.cross(Vec3d::UnitX());
+    if (perp.norm() < 1e-6) perp = a.cross(Vec3d::UnitY());
+    return math::axis_angle_to_matrix(Vec3d(perp.normalized() * M_PI));
+  }
+  return math::axis_angle_to_matrix(Vec3d(axis / s * std::atan2(s, c)));
+}
+
+// Orthonormal frame (columns: lateral, up, forward) from a lateral and a rough up vector.
+Mat3d triad(const Vec3d& lateral, const Vec3d& up) {
+  const Vec3d x = lateral.normalized();
+  const Vec3d z = x.cross(up).normalized();
+  const Vec3d y = z.cross(x);
+  Mat3d m;
+  m.col(0) = x;
+  m.col(1) = y;
+  m.col(2) = z;
+  return m;
+}
+
+constexpr double kMinBoneM = 1e-6;
+
+template <typename P>
+double leg_length(const P& p, int hip, int knee, int ankle) {
+  return (p(knee) - p(hip)).norm() + (p(ankle) - p(knee)).norm();
+}
+
+}  // namespace
+
+std::string_view to_string(SkeletonFlavour flavour) noexcept {
+  switch (flavour) {
+    case SkeletonFlavour::kCmuMotionBuilderV1: return "cmu-motionbuilder-v1";
+    case SkeletonFlavour::kCmuMotionBuilderV2: return "cmu-motionbuilder-v2";
+    case SkeletonFlavour::kCmu3dsMax: return "cmu-3dsmax";
+    case SkeletonFlavour::kCmuAsf: return "cmu-asf";
+    case SkeletonFlavour::kSmpl: return "smpl";
+  }
+  return "?";
+}
+
+const std::vector<FlavourMapping>& flavour_mappings() {
+  static const std::vector<FlavourMapping> mappings = make_mappings();
+  return mappings;
+}
+
+const FlavourMapping& flavour_mapping(SkeletonFlavour flavour) {
+  for (const FlavourMapping& m : flavour_mappings()) {
+    if (m.flavour == flavour) return m;
+  }
+  throw Error(ErrorKind::kUnsupported, "no mapping table for flavour " + std::string(to_string(flavour)));
+}
+
+int main_child(int joint) noexcept {
+  static constexpr std::array<int, body::kNumJoints> kMainChild = {
+      -1, 4, 5, 6, 7, 8, 9, 10, 11, 12, -1, -1, 15, 16, 17, -1, 18, 19, 20, 21, 22, 23, -1, -1};
+  return kMainChild[joint];
+}
+
+SkeletonFlavour detect_flavour(const SourceSkeleton& source) {
+  std::string tried;
+  for (const FlavourMapping& m : flavour_mappings()) {
+    std::string missing;
+    auto require = [&](std::string_view name) {
+      if (!name.empty() && source.find(name) < 0) missing += (missing.empty() ? "" : ", ") + std::string(name);
+    };
+    for (auto name : m.source_joint) require(name);
+    for (auto name : m.signature) require(name);
+    if (missing.empty()) return m.flavour;
+    tried += "; " + std::string(to_string(m.flavour)) + " lacks " + missing;
+  }
+  std::string unknown;
+  for (const std::string& name : source.names) {
+    bool known = false;
+    for (const FlavourMapping& m : flavour_mappings()) {
+      for (auto n : m.source_joint) known = known || (!n.empty() && source.find(n) >= 0 && source.names[source.find(n)] == name);
+      for (auto n : m.ignored) known = known || n == name;
+    }
+    if (!known) unknown += (unknown.empty() ? "" : ", ") + name;
+  }
+  throw Error(ErrorKind::kMissing, source.source + ": unknown skeleton: joints no mapping knows: " +
+                                       (unknown.empty() ? std::string("(none)") : unknown) + "; mappings tried" + tried);
+}
+
+std::array<int, body::kNumJoints> map_joints(const SourceSkeleton& source, SkeletonFlavour flavour) {
+  const FlavourMapping& m = flavour_mapping(flavour);
+  std::array<int, body::kNumJoints> out{};
+  for (int j = 0; j < body::kNumJoints; ++j) out[j] = m.source_joint[j].empty() ? -1 : source.find(m.source_joint[j]);
+  return out;
+}
+
+Motion retarget(const SourceSkeleton& source, const body::BodyModel& body, const RetargetOptions& options,
+                RetargetReport* report) {
+  options.validate();
+  const SkeletonFlavour flavour = detect_flavour(source);
+  const std::array<int, body::kNumJoints> src = map_joints(source, flavour);
+  for (int j : {index(Joint::kPelvis), index(Joint::kLeftHip), index(Joint::kRightHip), index(Joint::kLeftKnee),
+                index(Joint::kRightKnee), index(Joint::kLeftAnkle), index(Joint::kRightAnkle), index(Joint::kSpine3)}) {
+    if (src[j] < 0) {
+      throw Error(ErrorKind::kMissing, source.source + ": flavour " + std::string(to_string(flavour)) +
+                                           " maps no source joint to " + std::string(body::joint_name(j)));
+    }
+  }
+  const int n_src = source.joints();
+  std::vector<Vec3d> rest(n_src);
+  source.rest_positions(rest);
+
+  std::array<Vec3d, body::kNumJoints> body_rest;
+  for (int j = 0; j < body::kNumJoints; ++j) body_rest[j] = body.rest_joints()[j].cast<double>();
+
+  // Rest alignment per body joint: A_j takes the body's rest bone onto the source's rest bone, so
+  // G_j = G_source * A_j reproduces the source's rest-to-pose change on the body.
+  enum class Kind { kUnmapped, kBone, kTwistOnly, kRoot };
+  std::array<Kind, body::kNumJoints> kind{};
+  std::array<Mat3d, body::kNumJoints> align;
+  std::array<Vec3d, body::kNumJoints> body_bone_dir;
+  const auto lhip = index(Joint::kLeftHip), rhip = index(Joint::kRightHip), spine3 = index(Joint::kSpine3);
+  align[0] = triad(rest[src[lhip]] - rest[src[rhip]], rest[src[spine3]] - rest[src[0]]) *
+             triad(body_rest[lhip] - body_rest[rhip], body_rest[spine3] - body_rest[0]).transpose();
+  kind[0] = Kind::kRoot;
+  for (int j = 1; j < body::kNumJoints; ++j) {
+    align[j] = align[body::kParents[j]];
+    if (src[j] < 0) {
+      kind[j] = Kind::kUnmapped;
+      continue;
+    }
+    const int c = main_child(j);
+    kind[j] = Kind::kTwistOnly;
+    if (c >= 0 && src[c] >= 0) {
+      const Vec3d source_bone = rest[src[c]] - rest[src[j]];
+      const Vec3d body_bone = body_rest[c] - body_rest[j];
+      if (source_bone.norm() > kMinBoneM && body_bone.norm() > kMinBoneM) {
+        kind[j] = Kind::kBone;
+        body_bone_dir[j] = body_bone.normalized();
+        // The twist about the bone comes from the parent's alignment; the swing from the rest
+        // bones, so arms-down and T-pose rest skeletons agree.
+        const Mat3d parent_align = align[body::kParents[j]];
+        align[j] = shortest_arc((parent_align * body_bone_dir[j]).normalized(), source_bone.normalized()) * parent_align;
+      }
+    }
+  }
+
+  auto src_rest = [&](int j) { return rest[src[j]]; };
+  auto body_rest_at = [&](int j) { return body_rest[j]; };
+  const double source_leg = 0.5 * (leg_length(src_rest, lhip, index(Joint::kLeftKnee), index(Joint::kLeftAnkle)) +
+                                   leg_length(src_rest, rhip, index(Joint::kRightKnee), index(Joint::kRightAnkle)));
+  const double body_leg = 0.5 * (leg_length(body_rest_at, lhip, index(Joint::kLeftKnee), index(Joint::kLeftAnkle)) +
+                                 leg_length(body_rest_at, rhip, index(Joint::kRightKnee), index(Joint::kRightAnkle)));
+  if (!(source_leg > kMinBoneM)) {
+    throw Error(ErrorKind::kValue, source.source + ": the source legs have zero length in the rest pose");
+  }
+  const double root_scale = options.scale_root_by_leg_length ? body_leg / source_leg : 1.0;
+  if (report) *report = {flavour, source_leg, body_leg, root_scale};
+
+  Motion motion;
+  motion.fps = source.fps;
+  motion.source = source.source;
+  motion.resize(source.frames);
+  std::vector<Mat3d> G_src(n_src);
+  std::vector<Vec3d> P_src(n_src);
+  std::array<Mat3d, body::kNumJoints> G;
+  std::array<Mat3f, body::kNumJoints> G_f, L_f;
+  for (int f = 0; f < source.frames; ++f) {
+    source.world_pose(f, G_src, P_src);
+    for (int j = 0; j < body::kNumJoints; ++j) {
+      switch (kind[j]) {
+        case Kind::kRoot:
+          G[j] = G_src[src[j]] * align[j];
+          break;
+        case Kind::kUnmapped:
+          G[j] = G[body::kParents[j]];
+          break;
+        case Kind::kTwistOnly:
+          G[j] = G_src[src[j]] * align[j];
+          break;
+        case Kind::kBone: {
+          const Mat3d guess = G_src[src[j]] * align[j];
+          const Vec3d target = P_src[src[main_child(j)]] - P_src[src[j]];
+          G[j] = target.norm() > kMinBoneM ? Mat3d(shortest_arc((guess * body_bone_dir[j]).normalized(),
+                                                                target.normalized()) * guess)
+                                           : guess;
+          break;
+        }
+      }
+    }
+    for (int j = 0; j < body::kNumJoints; ++j) G_f[j] = math::orthonormalize(G[j]).cast<float>();
+    body::inverse_kinematics_rotations(G_f, L_f);
+    Mat3f* out = motion.frame_rotations(f);
+    for (int j = 0; j < body::kNumJoints; ++j) out[j] = L_f[j];
+    motion.root_positions[f] = (P_src[src[0]] * root_scale).cast<float>();
+  }
+  return motion;
+}
+
+}  // namespace robustcap::motion

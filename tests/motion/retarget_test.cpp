@@ -1,0 +1,257 @@
+// Source skeletons, units, rest-frame detection, flavours and retargeting of every CMU clip.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <string>
+#include <vector>
+
+#include "robustcap/base/error.h"
+#include "robustcap/body/kinematics.h"
+#include "robustcap/motion/motion_file.h"
+#include "robustcap/motion/retarget.h"
+#include "robustcap/motion/source_skeleton.h"
+
+namespace robustcap::motion {
+namespace {
+
+const std::string kData = ROBUSTCAP_TEST_DATA_DIR "/motion/";
+const std::string kCmu = ROBUSTCAP_SOURCE_DIR "/data/cmu/";
+constexpr double kDeg = std::numbers::pi / 180.0;
+
+SourceSkeleton load_source(const std::string& file, SourceOptions options = {}) {
+  if (file.ends_with(".amc")) {
+    const std::string asf = file.substr(0, file.find('_')) + ".asf";
+    const io::AsfSkeleton s = io::read_asf(kCmu + asf);
+    return source_from_asf_amc(s, io::read_amc(kCmu + file, s), options);
+  }
+  return source_from_bvh(io::read_bvh(kCmu + file), options);
+}
+
+TEST(SourceSkeleton, BvhForwardKinematicsMatchesHandComputation) {
+  SourceOptions options;
+  options.unit = LengthUnit::kCentimetres;
+  const SourceSkeleton s = source_from_bvh(io::read_bvh(kData + "tiny.bvh"), options);
+  std::vector<Mat3d> G(s.joints());
+  std::vector<Vec3d> P(s.joints());
+  s.world_pose(1, G, P);
+  // Frame 1: root at (1.5, 2, 3) cm, rotation channels Y X Z = 11 21 31 degrees.
+  const Mat3d R0 = math::rotation_y(11 * kDeg) * math::rotation_x(21 * kDeg) * math::rotation_z(31 * kDeg);
+  const Mat3d R1 = math::rotation_x(1 * kDeg) * math::rotation_z(2 * kDeg) * math::rotation_y(3 * kDeg);
+  EXPECT_TRUE(P[0].isApprox(Vec3d(0.015, 0.02, 0.03), 1e-12));
+  EXPECT_TRUE(G[0].isApprox(R0, 1e-12));
+  EXPECT_TRUE(P[1].isApprox(P[0] + R0 * Vec3d(0, 0.10, 0), 1e-12));
+  EXPECT_TRUE(P[2].isApprox(P[1] + R0 * R1 * Vec3d(0, 0.05, 0.01), 1e-12));
+  EXPECT_TRUE(P[3].isApprox(P[0] + R0 * Vec3d(0.02, -0.01, 0), 1e-12));
+}
+
+TEST(SourceSkeleton, AsfAmcAndBvhOfTheSameTakeAgree) {
+  // 01_01.bvh is a MotionBuilder conversion of 01_01.amc (plus a rest-pose first frame): after
+  // dropping it, corresponding joints must coincide in the world.
+  const SourceSkeleton bvh = load_source("01_01.bvh");
+  const SourceSkeleton amc = load_source("01_01.amc");
+  ASSERT_TRUE(bvh.dropped_rest_frame);
+  ASSERT_EQ(bvh.frames, amc.frames);
+  // The lower body and spine joints correspond one to one. The conversion hangs the neck and the
+  // collars from the thorax's start instead of its end (a constant thorax-length shift), so above
+  // the thorax compare bone vectors instead.
+  const std::pair<const char*, const char*> joints[] = {{"LeftLeg", "ltibia"},   {"RightFoot", "rfoot"},
+                                                        {"LeftUpLeg", "lfemur"}, {"Spine1", "thorax"},
+                                                        {"Spine", "upperback"},  {"RightToeBase", "rtoes"}};
+  struct BonePair {
+    const char *bvh_from, *bvh_to, *asf_from, *asf_to;
+  };
+  const BonePair bones[] = {{"LeftArm", "LeftForeArm", "lhumerus", "lradius"},
+                            {"RightForeArm", "RightHand", "rradius", "rwrist"},
+                            {"Neck1", "Head", "upperneck", "head"}};
+  std::vector<Mat3d> Gb(bvh.joints()), Ga(amc.joints());
+  std::vector<Vec3d> Pb(bvh.joints()), Pa(amc.joints());
+  double worst = 0, worst_bone = 0;
+  for (int f = 0; f < bvh.frames; f += 7) {
+    bvh.world_pose(f, Gb, Pb);
+    amc.world_pose(f, Ga, Pa);
+    for (auto [b, a] : joints) worst = std::max(worst, (Pb[bvh.find(b)] - Pa[amc.find(a)]).norm());
+    for (const BonePair& p : bones) {
+      const Vec3d vb = Pb[bvh.find(p.bvh_to)] - Pb[bvh.find(p.bvh_from)];
+      const Vec3d va = Pa[amc.find(p.asf_to)] - Pa[amc.find(p.asf_from)];
+      worst_bone = std::max(worst_bone, (vb - va).norm());
+    }
+  }
+  EXPECT_LT(worst_bone, 0.001) << "metres";
+  EXPECT_LT(worst, 0.001) << "metres";
+}
+
+TEST(SourceSkeleton, GuessesCmuUnitAndReportsIt) {
+  const SourceSkeleton s = load_source("02_01.bvh");
+  EXPECT_NEAR(s.metres_per_unit, 0.0254 / 0.45, 1e-12);
+  EXPECT_NE(s.unit_description.find("cmu"), std::string::npos);
+  EXPECT_EQ(guess_length_unit(1.7), LengthUnit::kMetres);
+  EXPECT_EQ(guess_length_unit(175), LengthUnit::kCentimetres);
+  EXPECT_EQ(guess_length_unit(1650), LengthUnit::kMillimetres);
+  EXPECT_EQ(guess_length_unit(68), LengthUnit::kInches);
+  EXPECT_EQ(guess_length_unit(31), LengthUnit::kCmu);
+  LengthUnit u;
+  EXPECT_TRUE(parse_length_unit("inches", u));
+  EXPECT_EQ(u, LengthUnit::kInches);
+  EXPECT_FALSE(parse_length_unit("furlongs", u));
+}
+
+TEST(SourceSkeleton, DropsOnlyTheMotionBuilderRestFrame) {
+  const io::BvhFile f0101 = io::read_bvh(kCmu + "01_01.bvh");
+  EXPECT_TRUE(is_rest_pose_frame(f0101, 0));
+  EXPECT_FALSE(is_rest_pose_frame(f0101, 1));
+  EXPECT_EQ(source_from_bvh(f0101).frames, 2751);
+  SourceOptions keep;
+  keep.keep_rest_frame = true;
+  const SourceSkeleton kept = source_from_bvh(f0101, keep);
+  EXPECT_EQ(kept.frames, 2752);
+  EXPECT_FALSE(kept.dropped_rest_frame);
+  for (const char* clip : {"02_01.bvh", "05_06.bvh", "131_01.bvh", "131_02.bvh", "131_03.bvh"}) {
+    SCOPED_TRACE(clip);
+    const io::BvhFile f = io::read_bvh(kCmu + clip);
+    EXPECT_FALSE(is_rest_pose_frame(f, 0));
+    EXPECT_EQ(source_from_bvh(f).frames, f.frames);
+  }
+}
+
+TEST(Flavour, DetectedFromNames) {
+  EXPECT_EQ(detect_flavour(load_source("01_01.bvh")), SkeletonFlavour::kCmuMotionBuilderV1);
+  EXPECT_EQ(detect_flavour(load_source("02_01.bvh")), SkeletonFlavour::kCmuMotionBuilderV2);
+  EXPECT_EQ(detect_flavour(load_source("131_01.bvh")), SkeletonFlavour::kCmu3dsMax);
+  EXPECT_EQ(detect_flavour(load_source("11_01.amc")), SkeletonFlavour::kCmuAsf);
+  // In 3ds Max files LeftShoulder is the upper arm, in MotionBuilder files the collar.
+  const SourceSkeleton max = load_source("131_01.bvh");
+  const auto max_map = map_joints(max, SkeletonFlavour::kCmu3dsMax);
+  EXPECT_EQ(max.names[max_map[body::index(body::Joint::kLeftShoulder)]], "LeftShoulder");
+  const SourceSkeleton mb = load_source("02_01.bvh");
+  const auto mb_map = map_joints(mb, SkeletonFlavour::kCmuMotionBuilderV2);
+  EXPECT_EQ(mb.names[mb_map[body::index(body::Joint::kLeftCollar)]], "LeftShoulder");
+}
+
+TEST(Flavour, UnknownSkeletonNamesItsJointsAndTheMappingsTried) {
+  SourceOptions options;
+  options.unit = LengthUnit::kCentimetres;
+  const SourceSkeleton s = source_from_bvh(io::read_bvh(kData + "tiny.bvh"), options);
+  try {
+    detect_flavour(s);
+    FAIL();
+  } catch (const Error& e) {
+    const std::string m = e.what();
+    EXPECT_EQ(e.kind(), ErrorKind::kMissing);
+    EXPECT_NE(m.find("tiny.bvh"), std::string::npos) << m;
+    EXPECT_NE(m.find("Chest"), std::string::npos) << m;
+    EXPECT_NE(m.find("Leg"), std::string::npos) << m;
+    EXPECT_NE(m.find("cmu-motionbuilder-v1"), std::string::npos) << m;
+    EXPECT_NE(m.find("cmu-asf"), std::string::npos) << m;
+    EXPECT_NE(m.find("smpl"), std::string::npos) << m;
+  }
+}
+
+struct Posed {
+  std::vector<Mat3f> global;
+  std::vector<Vec3f> joints;  // frames * 24
+};
+
+Posed pose_all(const Motion& m, const body::BodyModel& body) {
+  Posed p;
+  p.global.resize(m.local_rotations.size());
+  p.joints.resize(m.local_rotations.size());
+  for (int f = 0; f < m.frames(); ++f) {
+    body::forward_kinematics(body, std::span(m.frame_rotations(f), body::kNumJoints), m.root_positions[f],
+                             std::span(p.global.data() + f * body::kNumJoints, body::kNumJoints),
+                             std::span(p.joints.data() + f * body::kNumJoints, body::kNumJoints));
+  }
+  return p;
+}
+
+// Each limb bone of the retargeted body points within 10 degrees of its source bone, every frame.
+class RetargetClip : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(RetargetClip, LimbBonesFollowTheSourceBones) {
+  const body::BodyModel body = body::BodyModel::default_body();
+  const SourceSkeleton source = load_source(GetParam());
+  const Motion m = retarget(source, body);
+  ASSERT_EQ(m.frames(), source.frames);
+  const auto map = map_joints(source, detect_flavour(source));
+  const Posed posed = pose_all(m, body);
+  using body::Joint;
+  const std::pair<Joint, Joint> bones[] = {
+      {Joint::kLeftShoulder, Joint::kLeftElbow}, {Joint::kRightShoulder, Joint::kRightElbow},  // upper arms
+      {Joint::kLeftElbow, Joint::kLeftWrist},    {Joint::kRightElbow, Joint::kRightWrist},     // forearms
+      {Joint::kLeftHip, Joint::kLeftKnee},       {Joint::kRightHip, Joint::kRightKnee},        // thighs
+      {Joint::kLeftKnee, Joint::kLeftAnkle},     {Joint::kRightKnee, Joint::kRightAnkle},      // shins
+      {Joint::kSpine1, Joint::kSpine2},          {Joint::kSpine2, Joint::kSpine3},             // spine
+      {Joint::kSpine3, Joint::kNeck},            {Joint::kNeck, Joint::kHead}};                // neck
+  std::vector<Mat3d> G(source.joints());
+  std::vector<Vec3d> P(source.joints());
+  double worst_deg = 0;
+  for (int f = 0; f < m.frames(); ++f) {
+    source.world_pose(f, G, P);
+    const Vec3f* J = posed.joints.data() + f * body::kNumJoints;
+    for (auto [a, b] : bones) {
+      const Vec3d body_dir = (J[body::index(b)] - J[body::index(a)]).cast<double>().normalized();
+      const Vec3d src_dir = (P[map[body::index(b)]] - P[map[body::index(a)]]).normalized();
+      worst_deg = std::max(worst_deg, std::acos(std::clamp(body_dir.dot(src_dir), -1.0, 1.0)) / kDeg);
+    }
+  }
+  EXPECT_LT(worst_deg, 10.0);
+  // Local rotations are rotations.
+  for (const Mat3f& R : m.local_rotations) ASSERT_TRUE(math::is_rotation(R, 1e-4f));
+}
+
+INSTANTIATE_TEST_SUITE_P(Cmu, RetargetClip,
+                         ::testing::Values("01_01.bvh", "02_01.bvh", "05_06.bvh", "131_01.bvh", "131_02.bvh",
+                                           "131_03.bvh", "01_01.amc", "11_01.amc"),
+                         [](const auto& info) {
+                           std::string n = info.param;
+                           std::replace(n.begin(), n.end(), '.', '_');
+                           return n;
+                         });
+
+TEST(Retarget, WalkKeepsTheLowestFootOnTheFloor) {
+  // Floor = 5th percentile of the per-frame lowest sole height: robust to the few frames where a
+  // sole dips below the rest, and a walk always has a foot down, so every frame's lowest foot must
+  // be within 5 cm of it. Root scaling by the leg-length ratio is what keeps this.
+  const body::BodyModel body = body::BodyModel::default_body();
+  const Motion m = retarget(load_source("02_01.bvh"), body);
+  const Posed posed = pose_all(m, body);
+  // A foot's sole height: the lower of its toe joint and its ankle joint minus the ankle's rest
+  // height above the toe joint (joints sit inside the foot, so the raw minimum would swing by that
+  // ~5 cm between heel strike and toe-off even with a foot planted).
+  const auto& rest = body.rest_joints();
+  const float left_ankle_above = rest[7].y() - rest[10].y(), right_ankle_above = rest[8].y() - rest[11].y();
+  std::vector<float> lowest(m.frames());
+  for (int f = 0; f < m.frames(); ++f) {
+    const Vec3f* J = posed.joints.data() + f * body::kNumJoints;
+    lowest[f] = std::min({J[7].y() - left_ankle_above, J[8].y() - right_ankle_above, J[10].y(), J[11].y()});
+  }
+  std::vector<float> sorted = lowest;
+  std::sort(sorted.begin(), sorted.end());
+  const float floor = sorted[sorted.size() / 20];
+  float worst = 0;
+  // "During the walk": the take's last 18 frames (0.15 s) are the subject stopping, with the sole
+  // rising steadily to 8 cm above the floor in the source as well; they are not gait.
+  const int walk_frames = m.frames() - 18;
+  for (int f = 0; f < walk_frames; ++f) worst = std::max(worst, std::abs(lowest[f] - floor));
+  EXPECT_LT(worst, 0.05f);
+  // And the floor is where a standing body's feet are: near y = 0 in the source's world.
+  EXPECT_LT(std::abs(floor), 0.10f);
+}
+
+TEST(Retarget, RootScaledByLegLengthRatio) {
+  const body::BodyModel body = body::BodyModel::default_body();
+  const SourceSkeleton source = load_source("131_01.bvh");
+  RetargetReport report;
+  const Motion m = retarget(source, body, {}, &report);
+  EXPECT_NEAR(report.root_scale, report.body_leg_length_m / report.source_leg_length_m, 1e-12);
+  EXPECT_GT(report.source_leg_length_m, 0.6);
+  EXPECT_LT(report.source_leg_length_m, 1.1);
+  std::vector<Mat3d> G(source.joints());
+  std::vector<Vec3d> P(source.joints());
+  source.world_pose(100, G, P);
+  EXPECT_TRUE(m.root_positions[100].cast<double>().isApprox(P[0] * report.root_scale, 1e-5));
+}
+
+}  // namespace
+}  // namespace robustcap::motion
