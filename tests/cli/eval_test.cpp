@@ -221,3 +221,67 @@ TEST_F(EvalCli, UsageErrors) {
 
 }  // namespace
 }  // namespace robustcap
+
+namespace robustcap {
+namespace {
+
+// The dataset protocol on test sets built from the authors' reference vectors, whose truth is the
+// authors' own online output (tests/fixtures/make_testset_fixtures.py): the same weights and body
+// must reproduce it, so every error is zero up to float rounding, once per dataset's plumbing.
+class EvalDatasetCli : public EvalCli {
+ protected:
+  nlohmann::json run_dataset(const std::string& dataset, const std::string& dir) {
+    const fs::path json = dir_ / (dataset + ".json");
+    const fs::path ref = fs::path(ROBUSTCAP_TEST_DATA_DIR) / "reference";
+    const Result r = cli("--dataset " + dataset + " --data " + data("testsets/" + dir) + " --weights " +
+                         (ref / "w64" / "weights.pt").string() + " --body " + (ref / "smpl_synth.npz").string() +
+                         " --json " + json.string());
+    EXPECT_EQ(r.code, 0) << r.err;
+    EXPECT_NE(r.out.find("online pass only"), std::string::npos) << r.out;
+    return nlohmann::json::parse(slurp(json));
+  }
+  static void expect_zero_pose_error(const nlohmann::json& m) {
+    EXPECT_LT(m["mpjpe_m"].get<double>(), 1e-4);
+    EXPECT_LT(m["pa_mpjpe_m"].get<double>(), 1e-4);
+    EXPECT_LT(m["pve_m"].get<double>(), 1e-4);
+    EXPECT_LT(m["angular_error_deg"].get<double>(), 0.01);
+    EXPECT_LT(m["sip_error_deg"].get<double>(), 0.01);
+  }
+};
+
+TEST_F(EvalDatasetCli, TotalCaptureUsesFirstFrameAndDropsSequence2) {
+  const nlohmann::json j = run_dataset("totalcapture", "totalcapture");
+  ASSERT_EQ(j["sequences"].size(), 1u) << "the entry with seq_index 2 is excluded";
+  const auto& m = j["sequences"][0];
+  EXPECT_EQ(m["name"].get<std::string>(), "s1_acting1_cam1");
+  expect_zero_pose_error(m);
+  // first_frame = true puts the root at rnn6's output, which the truth (the authors' run) shares.
+  EXPECT_LT(m["translation_error_m"]["none"].get<double>(), 1e-4);
+  EXPECT_LT(m["translation_error_m"]["last"].get<double>(), 1e-4);
+}
+
+TEST_F(EvalDatasetCli, AistUsesFirstTranAndNotAligned) {
+  const nlohmann::json j = run_dataset("aist", "aist");
+  ASSERT_EQ(j["sequences"].size(), 1u) << "the entry in not_aligned.txt is excluded";
+  expect_zero_pose_error(j["sequences"][0]);
+  EXPECT_LT(j["sequences"][0]["translation_error_m"]["none"].get<double>(), 1e-4);
+}
+
+TEST_F(EvalDatasetCli, ThreeDpwSkipsTranslation) {
+  const nlohmann::json j = run_dataset("3dpw", "3dpw");
+  ASSERT_EQ(j["sequences"].size(), 1u);
+  EXPECT_TRUE(j["sequences"][0]["translation_error_m"]["none"].is_null());
+  // Flat floor off changes only the root; the pose does not depend on it.
+  expect_zero_pose_error(j["sequences"][0]);
+}
+
+TEST_F(EvalDatasetCli, MalformedTestSetsAreNamed) {
+  const std::string weights = (fs::path(ROBUSTCAP_TEST_DATA_DIR) / "reference" / "w64" / "weights.pt").string();
+  expect_error("--dataset aist --data " + data("testsets/broken") + " --weights " + weights,
+               "imu_acc[0] is [150,5,3], expected [150,6,3]");
+  expect_error("--dataset aist --data " + kEvalData.string() + " --weights " + weights, "test.pt: no such file");
+  expect_error("--dataset aist --weights " + weights, "--dataset needs --data");
+}
+
+}  // namespace
+}  // namespace robustcap
