@@ -1,0 +1,154 @@
+// BM_EstimatorStep/paper: one full estimator step at the paper's widths (spec §3.5; random weights,
+// built-in body), in the high-confidence regime (rnn4 + rnn6 on real data) and in the low regime
+// (vision updater: synthetic landmarks, then rnn6 + rnn4). BM_MemoryFloor streams as many bytes as
+// the weights one step reads: a step cannot be faster than that on a memory-bound machine.
+// Each step benchmark reports `x_floor` = its time over the floor's.
+#include <benchmark/benchmark.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <memory>
+#include <random>
+#include <vector>
+
+#include "robustcap/body/body_model.h"
+#include "robustcap/fusion/estimator.h"
+#include "robustcap/fusion/method_weights.h"
+#include "robustcap/io/tensor.h"
+
+namespace {
+
+using namespace robustcap;
+
+constexpr int kPaperWidth[fusion::kNumNets] = {512, 512, 1280, 1024, 512, 512};  // rnn2,3,4,6,7,8
+
+io::Tensor random_tensor(std::vector<std::int64_t> shape, float scale, std::mt19937& rng) {
+  io::Tensor t;
+  t.shape = std::move(shape);
+  t.values.resize(static_cast<std::size_t>(t.numel()));
+  std::uniform_real_distribution<float> u(-scale, scale);
+  for (float& v : t.values) v = u(rng);
+  return t;
+}
+
+// Random weights with the §3.5 names and shapes (PyTorch-like init scale 1/sqrt(fan_in)).
+io::TensorMap paper_tensors() {
+  std::mt19937 rng(1234);
+  io::TensorMap m;
+  for (int i = 0; i < fusion::kNumNets; ++i) {
+    const auto n = static_cast<fusion::Net>(i);
+    const std::string p(fusion::net_name(n));
+    const std::int64_t H = kPaperWidth[i], in = fusion::net_input_size(n), out = fusion::net_output_size(n);
+    const float s = 1.0f / std::sqrt(static_cast<float>(H));
+    for (int l = 0; l < 2; ++l) {
+      const std::string L = std::to_string(l);
+      m[p + ".rnn.weight_ih_l" + L] = random_tensor({4 * H, H}, s, rng);
+      m[p + ".rnn.weight_hh_l" + L] = random_tensor({4 * H, H}, s, rng);
+      m[p + ".rnn.bias_ih_l" + L] = random_tensor({4 * H}, s, rng);
+      m[p + ".rnn.bias_hh_l" + L] = random_tensor({4 * H}, s, rng);
+    }
+    m[p + ".linear1.weight"] = random_tensor({H, in}, 1.0f / std::sqrt(float(in)), rng);
+    m[p + ".linear1.bias"] = random_tensor({H}, s, rng);
+    m[p + ".linear2.weight"] = random_tensor({out, H}, s, rng);
+    m[p + ".linear2.bias"] = random_tensor({out}, s, rng);
+    if (n == fusion::Net::kRnn2) {
+      m[p + ".init_net.0.weight"] = random_tensor({H, 69}, 0.1f, rng);
+      m[p + ".init_net.0.bias"] = random_tensor({H}, 0.1f, rng);
+      m[p + ".init_net.2.weight"] = random_tensor({2 * H, H}, s, rng);
+      m[p + ".init_net.2.bias"] = random_tensor({2 * H}, s, rng);
+      m[p + ".init_net.4.weight"] = random_tensor({4 * H, 2 * H}, s, rng);
+      m[p + ".init_net.4.bias"] = random_tensor({4 * H}, s, rng);
+    }
+  }
+  return m;
+}
+
+struct Shared {
+  fusion::MethodWeights weights = fusion::MethodWeights::from_tensors(paper_tensors(), "random paper-width weights");
+  body::BodyModel body = body::BodyModel::default_body();
+};
+Shared& shared() {
+  static Shared s;
+  return s;
+}
+
+// A plausible frame: a person ~5 m in front of the camera, upright, IMUs near identity.
+fusion::SensorFrame make_frame(float confidence) {
+  fusion::SensorFrame f;
+  std::mt19937 rng(99);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  for (int n = 0; n < 33; ++n) f.kp2d[n] = {0.05f * u(rng), -0.1f + 0.2f * n / 33.0f, confidence};
+  const math::Mat3f upright = math::Vec3f(1.0f, -1.0f, -1.0f).asDiagonal();  // body Y-up in the camera's Y-down
+  for (int i = 0; i < 6; ++i) {
+    f.acc_camera[i] = math::Vec3f(u(rng), u(rng), u(rng));
+    f.R_camera_bone[i] = upright * math::axis_angle_to_matrix<float>(math::Vec3f(0.1f * u(rng), 0.1f * u(rng), 0.1f * u(rng)));
+  }
+  return f;
+}
+
+// One read pass over a buffer. Integer sums vectorise (a float sum would be bound by the add
+// latency, not by memory), so this is the streaming floor.
+std::uint64_t stream(const std::vector<std::uint64_t>& buffer) noexcept {
+  std::uint64_t sum = 0;
+  for (std::uint64_t v : buffer) sum += v;
+  return sum;
+}
+
+// Time of one pass over `bytes` of memory (best of several), for the x_floor counter.
+double floor_seconds(std::int64_t bytes) {
+  const std::vector<std::uint64_t> buffer(static_cast<std::size_t>(bytes / 8), 1);
+  double best = 1e30;
+  for (int rep = 0; rep < 20; ++rep) {
+    const auto t0 = std::chrono::steady_clock::now();
+    benchmark::DoNotOptimize(stream(buffer));
+    best = std::min(best, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  }
+  return best;
+}
+
+void step_benchmark(benchmark::State& state, float confidence) {
+  Shared& s = shared();
+  fusion::Estimator estimator(s.weights, s.body);
+  const fusion::SensorFrame frame = make_frame(confidence);
+  fusion::FrameOptions first;
+  first.first_frame = true;
+  fusion::Estimate estimate;
+  (void)estimator.step(frame, first, estimate);
+  const fusion::FrameOptions next;
+  const auto t0 = std::chrono::steady_clock::now();
+  for (auto _ : state) {
+    const Status st = estimator.step(frame, next, estimate);
+    benchmark::DoNotOptimize(estimate.p_camera_root.data());
+    if (!st.ok()) state.SkipWithError(std::string(st.message()).c_str());
+  }
+  const double step_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() /
+                        static_cast<double>(std::max<std::int64_t>(1, state.iterations()));
+  const std::int64_t bytes = s.weights.step_bytes();
+  const double floor_s = floor_seconds(bytes);
+  state.SetBytesProcessed(state.iterations() * bytes);
+  state.counters["weight_MB"] = bytes / 1e6;
+  state.counters["floor_us"] = floor_s * 1e6;
+  state.counters["x_floor"] = step_s / floor_s;
+  state.counters["high_regime"] = estimate.branches.high;
+  state.counters["vision_updater"] = estimate.branches.vision_updater;
+}
+
+void BM_EstimatorStep_paper_high(benchmark::State& state) { step_benchmark(state, 0.9f); }
+void BM_EstimatorStep_paper_low(benchmark::State& state) { step_benchmark(state, 0.3f); }
+
+void BM_MemoryFloor(benchmark::State& state) {
+  const std::int64_t bytes = shared().weights.step_bytes();
+  const std::vector<std::uint64_t> buffer(static_cast<std::size_t>(bytes / 8), 1);
+  for (auto _ : state) benchmark::DoNotOptimize(stream(buffer));
+  state.SetBytesProcessed(state.iterations() * bytes);
+  state.counters["weight_MB"] = bytes / 1e6;
+}
+
+BENCHMARK(BM_EstimatorStep_paper_high)->Name("BM_EstimatorStep/paper/high_confidence")->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_EstimatorStep_paper_low)->Name("BM_EstimatorStep/paper/low_confidence")->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_MemoryFloor)->Unit(benchmark::kMicrosecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();
