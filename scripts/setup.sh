@@ -14,6 +14,7 @@ packages=(
   libtorch-dev libopenblas0-openmp
   python3 python3-numpy python3-torch
   libcivetweb-dev ffmpeg chromium
+  assimp-utils
   nodejs npm
 )
 
