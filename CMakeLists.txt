@@ -50,6 +50,8 @@ target_link_libraries(robustcap_civetweb INTERFACE ${CIVETWEB_LIBRARY} ${CMAKE_D
 robustcap_add_layer(live DEPS eval PRIVATE_DEPS robustcap_civetweb)
 # three.js inside the eval report (cmake/RobustcapWebAssets.cmake).
 include(RobustcapWebAssets)
+# The live viewer page inside robustcap_live (cmake/RobustcapLiveAssets.cmake).
+include(RobustcapLiveAssets)
 
 add_library(robustcap_core INTERFACE)
 target_link_libraries(robustcap_core INTERFACE robustcap::live)

@@ -1,0 +1,101 @@
+#pragma once
+// `robustcap serve`: sensor packets in over UDP and WebSocket, poses out over WebSocket (JSON), VMC
+// (OSC over UDP) and the authors' Unity text stream (spec §10.6), with an optional recording.
+//
+// Threads: one UDP receiver (poll with a 100 ms timeout so stop() returns promptly), civetweb's
+// HTTP/WebSocket workers, one Unity acceptor. Every packet, from any transport, goes through
+// submit(), which runs the engine and the outputs under one mutex: packets are handled in arrival
+// order and a recording replays bit-exactly. A packet over max_packet_bytes, one that does not parse,
+// or one with non-finite or out-of-range values is dropped and counted; nothing a client sends or
+// does (including disconnecting) stops the server or the other clients.
+//
+// HTTP: /stats (JSON counters), /ws/viewer (WebSocket: one JSON message per pose), /ws/capture
+// (WebSocket: sensor packets in, any encoding of packets.h), / and /capture (the browser pages).
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <span>
+#include <string>
+
+#include <nlohmann/json_fwd.hpp>
+
+#include "robustcap/live/engine.h"
+
+namespace robustcap::live {
+
+struct ServerOptions {
+  std::string bind_address = "127.0.0.1";  // loopback by default: the rig is exposed only when asked
+  int udp_port = 9999;           // sensor packets; 0 = any free port (see Server::udp_port), -1 = off
+  int http_port = 8080;          // pages, /stats and WebSockets; 0 = any free port, -1 = off
+  std::string vmc_target;        // "host:port" of a VMC receiver (default port 39539); empty = off
+  int unity_port = 8888;         // TCP for the authors' Unity scene; 0 = any free port, -1 = off
+  std::string record_path;       // recording file (recording.h); empty = off
+  std::string weights_name;      // written into the recording's header
+  std::size_t max_packet_bytes = 16384;  // larger datagrams and messages are dropped (counted)
+  int udp_receive_buffer_bytes = 4000000;  // SO_RCVBUF, as the authors' server (spec §10.5)
+  double stats_log_interval_s = 10.0;    // a stats line on stderr this often; 0 = never
+  bool quiet = false;                    // no log lines at all
+  // Throws robustcap::Error(kValue) naming the field.
+  void validate() const;
+};
+
+// Counters since start (read with stats_json or the individual getters).
+struct ServerCounters {
+  std::atomic<std::uint64_t> received{0};          // packets that reached submit()
+  std::atomic<std::uint64_t> dropped_oversize{0};  // over max_packet_bytes
+  std::atomic<std::uint64_t> dropped_malformed{0}; // not an encoding of packets.h (kFormat)
+  std::atomic<std::uint64_t> dropped_invalid{0};   // parsed, but non-finite or out-of-range values
+  std::atomic<std::uint64_t> rejected{0};          // refused by the engine (unknown subject, ...)
+  std::atomic<std::uint64_t> accepted{0};          // handled by the engine
+  std::atomic<std::uint64_t> poses{0};             // poses produced
+  std::atomic<std::uint64_t> vmc_send_errors{0};
+  std::atomic<std::uint64_t> viewer_clients{0};    // connected now
+  std::atomic<std::uint64_t> unity_clients{0};     // connected now
+};
+
+enum class Transport : std::uint8_t { kUdp, kWebSocket };
+
+class Server {
+ public:
+  // `weights` and `body` must outlive the server. Throws robustcap::Error for invalid options.
+  Server(const fusion::MethodWeights& weights, const body::BodyModel& body, std::optional<Calibration> calibration,
+         EngineOptions engine_options, ServerOptions options);
+  ~Server();  // stops
+  Server(const Server&) = delete;
+  Server& operator=(const Server&) = delete;
+
+  // Binds every socket and starts the threads. Throws robustcap::Error(kIo) naming the address
+  // when a socket cannot be bound.
+  void start();
+  void stop() noexcept;
+
+  // The ports actually bound (useful with port 0); -1 when off.
+  int udp_port() const noexcept;
+  int http_port() const noexcept;
+  int unity_port() const noexcept;
+
+  // Handles one packet as if it had arrived on `transport`. Never throws.
+  Status submit(std::span<const std::uint8_t> bytes, Transport transport) noexcept;
+
+  const ServerCounters& counters() const noexcept;
+  nlohmann::json stats_json() const;
+  std::string stats_line() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// The JSON message of one pose sent to viewers (at most kPoseJsonMaxBytes):
+// {"type":"pose","subject":0,"seq":12,"t_ns":..,"frame":3,"confidence":0.9,"contact":[l,r],
+//  "p_camera_root":[3],"camera_R_model":[9],"rotations":[216: 24 local rotations row-major,
+//  joint 0 = camera_R_root]}; floats with 9 significant digits (they read back exactly).
+inline constexpr std::size_t kPoseJsonMaxBytes = 8192;
+// Writes it into `out` (NUL-terminated) and returns its length, or 0 when it does not fit.
+std::size_t format_pose_json(const PoseFrame& frame, std::span<char> out) noexcept;
+// The authors' Unity line of spec §10.6 for one frame: 72 axis-angle numbers (root orientation in
+// the model frame), '#', the model-frame translation minus `p_model_origin`, '$'; %g formatting.
+std::size_t format_unity_frame(const PoseFrame& frame, const Vec3f& p_model_origin, std::span<char> out) noexcept;
+
+}  // namespace robustcap::live

@@ -1,0 +1,161 @@
+#include "robustcap/live/recording.h"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+#include <fstream>
+
+#include "robustcap/base/error.h"
+
+namespace robustcap::live {
+namespace {
+
+constexpr char kMagic[8] = {'R', 'C', 'A', 'P', 'R', 'E', 'C', '1'};
+
+void put_u32(std::uint8_t* p, std::uint32_t v) noexcept {
+  for (int k = 0; k < 4; ++k) p[k] = static_cast<std::uint8_t>(v >> (8 * k));
+}
+std::uint32_t get_u32(const std::uint8_t* p) noexcept {
+  std::uint32_t v = 0;
+  for (int k = 0; k < 4; ++k) v |= static_cast<std::uint32_t>(p[k]) << (8 * k);
+  return v;
+}
+
+}  // namespace
+
+nlohmann::json recording_header_json(const RecordingHeader& h) {
+  return {{"format", "robustcap-recording"},
+          {"version", 1},
+          {"weights", h.weights},
+          {"estimator", h.live_estimator ? "live" : "paper"},
+          {"max_subjects", h.max_subjects},
+          {"calibration", h.calibration ? calibration_to_json(*h.calibration) : nlohmann::json(nullptr)}};
+}
+
+RecordingWriter::RecordingWriter(const std::filesystem::path& path, const RecordingHeader& header,
+                                 std::size_t max_payload_bytes)
+    : buffer_(max_payload_bytes + kPoseFrameBytes + 5) {
+  fd_ = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_APPEND | O_CLOEXEC, 0644);
+  if (fd_ < 0) throw Error(ErrorKind::kIo, path.string() + ": cannot create the recording: " + std::strerror(errno));
+  const std::string json = recording_header_json(header).dump();
+  std::vector<std::uint8_t> head(12 + json.size());
+  std::memcpy(head.data(), kMagic, 8);
+  put_u32(head.data() + 8, static_cast<std::uint32_t>(json.size()));
+  std::memcpy(head.data() + 12, json.data(), json.size());
+  if (::write(fd_, head.data(), head.size()) != static_cast<ssize_t>(head.size())) {
+    ::close(fd_);
+    throw Error(ErrorKind::kIo, path.string() + ": cannot write the recording header");
+  }
+}
+
+RecordingWriter::~RecordingWriter() {
+  if (fd_ >= 0) ::close(fd_);
+}
+
+void RecordingWriter::write_record(RecordKind kind, std::span<const std::uint8_t> payload) noexcept {
+  if (payload.size() + 5 > buffer_.size()) {
+    ++write_errors_;
+    return;
+  }
+  put_u32(buffer_.data(), static_cast<std::uint32_t>(payload.size() + 1));
+  buffer_[4] = static_cast<std::uint8_t>(kind);
+  std::memcpy(buffer_.data() + 5, payload.data(), payload.size());
+  // One write per record: the kernel has it once write() returns, whatever happens to the process.
+  const std::size_t n = payload.size() + 5;
+  if (::write(fd_, buffer_.data(), n) != static_cast<ssize_t>(n)) ++write_errors_;
+}
+
+void RecordingWriter::write_input(std::span<const std::uint8_t> packet) noexcept { write_record(RecordKind::kInput, packet); }
+
+void RecordingWriter::write_output(const PoseFrame& frame) noexcept {
+  std::array<std::uint8_t, kPoseFrameBytes> bytes;
+  serialize_pose_frame(frame, bytes);
+  write_record(RecordKind::kOutput, bytes);
+}
+
+Recording read_recording(const std::filesystem::path& path) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) throw Error(ErrorKind::kIo, path.string() + ": cannot open");
+  const std::vector<std::uint8_t> data((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  const std::string src = path.filename().string();
+  if (data.size() < 12 || std::memcmp(data.data(), kMagic, 8) != 0)
+    throw Error(ErrorKind::kFormat, src + ": expected a robustcap recording (magic RCAPREC1)");
+  const std::uint32_t header_size = get_u32(data.data() + 8);
+  if (12 + static_cast<std::size_t>(header_size) > data.size())
+    throw Error(ErrorKind::kFormat, src + ": header of " + std::to_string(header_size) + " bytes, file has " +
+                                        std::to_string(data.size() - 12));
+  const nlohmann::json h = nlohmann::json::parse(data.begin() + 12, data.begin() + 12 + header_size, nullptr, false);
+  if (h.is_discarded() || !h.is_object() || h.value("format", "") != "robustcap-recording")
+    throw Error(ErrorKind::kFormat, src + ": header: expected a robustcap-recording JSON object");
+  if (h.value("version", 0) != 1) throw Error(ErrorKind::kUnsupported, src + ": header version: expected 1");
+  Recording r;
+  r.header.weights = h.value("weights", "");
+  r.header.live_estimator = h.value("estimator", "live") == "live";
+  r.header.max_subjects = h.value("max_subjects", 4);
+  if (h.contains("calibration") && !h["calibration"].is_null())
+    r.header.calibration = calibration_from_json(h["calibration"], src + ": header calibration");
+  std::size_t pos = 12 + header_size;
+  while (pos < data.size()) {
+    if (pos + 4 > data.size()) {
+      r.truncated_tail = true;
+      break;
+    }
+    const std::uint32_t n = get_u32(data.data() + pos);
+    if (n == 0)
+      throw Error(ErrorKind::kFormat, src + ": record " + std::to_string(r.records.size()) + " at byte " +
+                                          std::to_string(pos) + ": length 0, expected >= 1");
+    if (pos + 4 + n > data.size()) {
+      r.truncated_tail = true;
+      break;
+    }
+    const std::uint8_t kind = data[pos + 4];
+    if (kind != 1 && kind != 2)
+      throw Error(ErrorKind::kFormat, src + ": record " + std::to_string(r.records.size()) + " at byte " +
+                                          std::to_string(pos) + ": kind " + std::to_string(kind) + ", expected 1 or 2");
+    if (kind == 2 && n - 1 != kPoseFrameBytes)
+      throw Error(ErrorKind::kFormat, src + ": record " + std::to_string(r.records.size()) + ": output of " +
+                                          std::to_string(n - 1) + " bytes, expected " + std::to_string(kPoseFrameBytes));
+    r.records.push_back({static_cast<RecordKind>(kind), std::vector<std::uint8_t>(data.begin() + pos + 5, data.begin() + pos + 4 + n)});
+    pos += 4 + n;
+  }
+  return r;
+}
+
+ReplayReport replay(const Recording& recording, const fusion::MethodWeights& weights, const body::BodyModel& body,
+                    const std::function<void(const PoseFrame&)>& on_pose) {
+  EngineOptions options;
+  options.max_subjects = recording.header.max_subjects;
+  options.estimator = recording.header.live_estimator ? fusion::EstimatorOptions::live_values() : fusion::EstimatorOptions{};
+  LiveEngine engine(weights, body, recording.header.calibration, options);
+  std::vector<const std::vector<std::uint8_t>*> recorded;
+  for (const auto& rec : recording.records)
+    if (rec.kind == RecordKind::kOutput) recorded.push_back(&rec.payload);
+  ReplayReport report;
+  report.recorded_outputs = recorded.size();
+  Packet packet;
+  PoseFrame pose;
+  std::array<std::uint8_t, kPoseFrameBytes> bytes;
+  for (const auto& rec : recording.records) {
+    if (rec.kind != RecordKind::kInput) continue;
+    ++report.inputs;
+    if (!parse_packet(rec.payload, packet)) continue;
+    HandleResult result;
+    if (!engine.handle(packet, pose, result) || result != HandleResult::kPose) continue;
+    const std::uint64_t index = report.replayed_outputs++;
+    serialize_pose_frame(pose, bytes);
+    if (index >= recorded.size() || std::memcmp(bytes.data(), recorded[index]->data(), kPoseFrameBytes) != 0) {
+      // Outputs past the recorded ones are a difference only when the file is whole (a killed
+      // server may have lost its last output record).
+      if (index < recorded.size() || !recording.truncated_tail) {
+        ++report.mismatches;
+        if (report.first_mismatch < 0) report.first_mismatch = static_cast<std::int64_t>(index);
+      }
+    }
+    if (on_pose) on_pose(pose);
+  }
+  return report;
+}
+
+}  // namespace robustcap::live

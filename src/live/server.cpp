@@ -1,0 +1,473 @@
+#include "robustcap/live/server.h"
+
+#include <arpa/inet.h>
+#include <dlfcn.h>
+#include <pthread.h>
+#include <netdb.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <civetweb.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <mutex>
+#include <set>
+#include <thread>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "robustcap/base/error.h"
+#include "robustcap/live/recording.h"
+#include "robustcap/live/vmc.h"
+#include "web_assets.h"
+
+namespace robustcap::live {
+namespace {
+
+sockaddr_in resolve(const std::string& host, int port, const char* what) {
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_port = htons(static_cast<std::uint16_t>(port));
+  if (::inet_pton(AF_INET, host.c_str(), &a.sin_addr) != 1) {
+    addrinfo hints{}, *res = nullptr;
+    hints.ai_family = AF_INET;
+    if (::getaddrinfo(host.c_str(), nullptr, &hints, &res) != 0 || !res)
+      throw Error(ErrorKind::kValue, std::string(what) + ": expected an IPv4 address or host name, got '" + host + "'");
+    a.sin_addr = reinterpret_cast<sockaddr_in*>(res->ai_addr)->sin_addr;
+    ::freeaddrinfo(res);
+  }
+  return a;
+}
+
+int bound_port(int fd) {
+  sockaddr_in a{};
+  socklen_t n = sizeof a;
+  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &n);
+  return ntohs(a.sin_port);
+}
+
+int bind_socket(int type, const std::string& host, int port, const char* what) {
+  const sockaddr_in a = resolve(host, port, what);
+  const int fd = ::socket(AF_INET, type | SOCK_CLOEXEC, 0);
+  if (fd < 0) throw Error(ErrorKind::kIo, std::string(what) + ": socket: " + std::strerror(errno));
+  const int one = 1;
+  if (type == SOCK_STREAM) ::setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof one);
+  if (::bind(fd, reinterpret_cast<const sockaddr*>(&a), sizeof a) != 0) {
+    const int e = errno;
+    ::close(fd);
+    throw Error(ErrorKind::kIo, std::string(what) + ": cannot bind " + host + ":" + std::to_string(port) + ": " + std::strerror(e));
+  }
+  return fd;
+}
+
+// Appends with snprintf semantics into a fixed buffer; `ok` turns false once it overflows.
+struct Appender {
+  std::span<char> out;
+  std::size_t n = 0;
+  bool ok = true;
+  [[gnu::format(printf, 2, 3)]] void operator()(const char* fmt, ...) noexcept {
+    if (!ok) return;
+    va_list args;
+    va_start(args, fmt);
+    const int w = std::vsnprintf(out.data() + n, out.size() - n, fmt, args);
+    va_end(args);
+    if (w < 0 || n + static_cast<std::size_t>(w) >= out.size()) {
+      ok = false;
+      return;
+    }
+    n += static_cast<std::size_t>(w);
+  }
+  void floats(const float* v, int count) noexcept {
+    for (int k = 0; k < count; ++k) (*this)("%s%.9g", k ? "," : "", static_cast<double>(v[k]));
+  }
+};
+
+}  // namespace
+
+}  // namespace robustcap::live
+
+// Debian's civetweb starts its threads with a 100 KB stack (USE_STACK_SIZE). glibc carves the static
+// TLS of every loaded library out of each thread's stack, and the robustcap binary loads libtorch,
+// OpenBLAS and glog (about 100 KB of TLS together), so pthread_create fails ("Cannot create first
+// worker thread"). Interposing this one call lifts any requested stack below 1 MiB to 1 MiB for the
+// whole process; larger requests pass through unchanged.
+extern "C" int pthread_attr_setstacksize(pthread_attr_t* attr, size_t stack_size) noexcept {
+  using Real = int (*)(pthread_attr_t*, size_t);
+  static const Real real = reinterpret_cast<Real>(::dlsym(RTLD_NEXT, "pthread_attr_setstacksize"));
+  constexpr size_t kMinimumStack = 1u << 20;
+  return real ? real(attr, stack_size < kMinimumStack ? kMinimumStack : stack_size) : EINVAL;
+}
+
+namespace robustcap::live {
+
+std::size_t format_pose_json(const PoseFrame& f, std::span<char> out) noexcept {
+  Appender a{out};
+  a("{\"type\":\"pose\",\"subject\":%u,\"seq\":%u,\"t_ns\":%lld,\"frame\":%llu,\"confidence\":%.9g,\"contact\":[",
+    f.subject, f.sequence, static_cast<long long>(f.t_ns), static_cast<unsigned long long>(f.frame),
+    static_cast<double>(f.confidence));
+  a.floats(f.contact.data(), 2);
+  a("],\"p_camera_root\":[");
+  a.floats(f.p_camera_root.data(), 3);
+  a("],\"camera_R_model\":[");
+  a.floats(f.camera_R_model.data(), 9);
+  a("],\"rotations\":[");
+  for (int j = 0; j < body::kNumJoints; ++j) {
+    if (j) a(",");
+    a.floats(f.local_rotations[j].data(), 9);
+  }
+  a("]}");
+  return a.ok ? a.n : 0;
+}
+
+std::size_t format_unity_frame(const PoseFrame& f, const Vec3f& p_model_origin, std::span<char> out) noexcept {
+  Mat3f model_R_root;
+  Vec3f p_model;
+  pose_in_model_frame(f, model_R_root, p_model);
+  Appender a{out};
+  for (int j = 0; j < body::kNumJoints; ++j) {
+    const Vec3f aa = math::matrix_to_axis_angle(j == 0 ? model_R_root : f.local_rotations[j]);
+    for (int d = 0; d < 3; ++d) a("%s%g", j == 0 && d == 0 ? "" : ",", static_cast<double>(aa[d]));
+  }
+  const Vec3f t = p_model - p_model_origin;
+  a("#%g,%g,%g$", static_cast<double>(t.x()), static_cast<double>(t.y()), static_cast<double>(t.z()));
+  return a.ok ? a.n : 0;
+}
+
+void ServerOptions::validate() const {
+  for (const auto& [name, port] : {std::pair{"udp_port", udp_port}, {"http_port", http_port}, {"unity_port", unity_port}})
+    if (port < -1 || port > 65535)
+      throw Error(ErrorKind::kValue, std::string("ServerOptions.") + name + ": expected -1 (off), 0 (any) or 1..65535, got " +
+                                         std::to_string(port));
+  if (max_packet_bytes < 64 || max_packet_bytes > 1 << 20)
+    throw Error(ErrorKind::kValue, "ServerOptions.max_packet_bytes: expected 64..1048576, got " + std::to_string(max_packet_bytes));
+  if (!(stats_log_interval_s >= 0) || !std::isfinite(stats_log_interval_s))
+    throw Error(ErrorKind::kValue, "ServerOptions.stats_log_interval_s: expected >= 0");
+  if (!vmc_target.empty()) {
+    const auto colon = vmc_target.rfind(':');
+    if (colon == std::string::npos || colon == 0)
+      throw Error(ErrorKind::kValue, "--vmc: expected HOST:PORT, got '" + vmc_target + "'");
+    const std::string port = vmc_target.substr(colon + 1);
+    char* end = nullptr;
+    const long p = std::strtol(port.c_str(), &end, 10);
+    if (port.empty() || *end || p < 1 || p > 65535)
+      throw Error(ErrorKind::kValue, "--vmc: expected a port 1..65535 after ':', got '" + port + "'");
+  }
+}
+
+struct Server::Impl {
+  const fusion::MethodWeights& weights;
+  const body::BodyModel& body;
+  ServerOptions options;
+  LiveEngine engine;
+  ServerCounters counters;
+
+  std::mutex process_mutex;  // engine, recording and outputs: one packet at a time
+  Packet packet;
+  PoseFrame pose;
+  OscWriter osc{16384};
+  std::vector<char> json_buffer = std::vector<char>(kPoseJsonMaxBytes);
+  std::vector<char> unity_buffer = std::vector<char>(4096);
+  std::unique_ptr<RecordingWriter> recording;
+  bool unity_origin_set = false;
+  Vec3f unity_origin = Vec3f::Zero();
+  char last_error[200] = {};
+
+  int udp_fd = -1, vmc_fd = -1, unity_fd = -1;
+  int udp_bound = -1, http_bound = -1, unity_bound = -1;
+  sockaddr_in vmc_addr{};
+  mg_context* http = nullptr;
+  std::atomic<bool> running{false};
+  std::thread udp_thread, unity_thread;
+
+  std::mutex clients_mutex;  // viewers (civetweb connections) and Unity sockets
+  std::set<mg_connection*> viewers;
+  std::vector<int> unity_clients;
+  std::chrono::steady_clock::time_point started = std::chrono::steady_clock::now();
+
+  Impl(const fusion::MethodWeights& w, const body::BodyModel& b, std::optional<Calibration> c, EngineOptions eo,
+       ServerOptions so)
+      : weights(w), body(b), options(std::move(so)), engine(w, b, std::move(c), std::move(eo)) {
+    options.validate();
+  }
+
+  Status submit(std::span<const std::uint8_t> bytes) noexcept {
+    counters.received.fetch_add(1, std::memory_order_relaxed);
+    if (bytes.size() > options.max_packet_bytes) {
+      counters.dropped_oversize.fetch_add(1, std::memory_order_relaxed);
+      return Status::failure(ErrorKind::kFormat, "packet of %zu bytes, expected at most %zu", bytes.size(),
+                             options.max_packet_bytes);
+    }
+    std::lock_guard lock(process_mutex);
+    Status st = parse_packet(bytes, packet);
+    if (!st) {
+      (st.kind() == ErrorKind::kFormat ? counters.dropped_malformed : counters.dropped_invalid)
+          .fetch_add(1, std::memory_order_relaxed);
+      std::snprintf(last_error, sizeof last_error, "%s", st.message().data());
+      return st;
+    }
+    if (recording) recording->write_input(bytes);
+    HandleResult result;
+    st = engine.handle(packet, pose, result);
+    if (!st) {
+      counters.rejected.fetch_add(1, std::memory_order_relaxed);
+      std::snprintf(last_error, sizeof last_error, "%s", st.message().data());
+      return st;
+    }
+    counters.accepted.fetch_add(1, std::memory_order_relaxed);
+    if (result == HandleResult::kPose) publish(pose);
+    return {};
+  }
+
+  void publish(const PoseFrame& f) noexcept {
+    counters.poses.fetch_add(1, std::memory_order_relaxed);
+    if (recording) recording->write_output(f);
+    if (vmc_fd >= 0) {
+      encode_vmc_frame(f, body, static_cast<float>(static_cast<double>(f.frame) / 60.0), osc);
+      const auto b = osc.bytes();
+      if (osc.overflowed() || ::sendto(vmc_fd, b.data(), b.size(), MSG_DONTWAIT, reinterpret_cast<const sockaddr*>(&vmc_addr),
+                                       sizeof vmc_addr) != static_cast<ssize_t>(b.size()))
+        counters.vmc_send_errors.fetch_add(1, std::memory_order_relaxed);
+    }
+    std::lock_guard lock(clients_mutex);
+    if (!viewers.empty()) {
+      const std::size_t n = format_pose_json(f, json_buffer);
+      for (mg_connection* c : viewers)
+        if (n) mg_websocket_write(c, MG_WEBSOCKET_OPCODE_TEXT, json_buffer.data(), n);
+    }
+    // The authors' Unity stream carries one subject: subject 0.
+    if (f.subject == 0 && !unity_clients.empty()) {
+      if (!unity_origin_set || f.frame == 0) {
+        Mat3f R;
+        pose_in_model_frame(f, R, unity_origin);
+        unity_origin_set = true;
+      }
+      const std::size_t n = format_unity_frame(f, unity_origin, unity_buffer);
+      for (auto it = unity_clients.begin(); it != unity_clients.end();) {
+        if (n && ::send(*it, unity_buffer.data(), n, MSG_NOSIGNAL | MSG_DONTWAIT) < 0 && errno != EAGAIN) {
+          ::close(*it);  // gone: drop this client only
+          it = unity_clients.erase(it);
+          counters.unity_clients.store(unity_clients.size());
+        } else {
+          ++it;
+        }
+      }
+    }
+  }
+
+  void udp_loop() {
+    std::vector<std::uint8_t> buffer(options.max_packet_bytes + 1);
+    auto next_log = std::chrono::steady_clock::now() + std::chrono::duration<double>(options.stats_log_interval_s);
+    pollfd p{udp_fd, POLLIN, 0};
+    while (running.load()) {
+      if (::poll(&p, 1, 100) > 0 && (p.revents & POLLIN)) {
+        // MSG_TRUNC: the return value is the datagram's real size, so oversize ones are seen as such.
+        const ssize_t n = ::recv(udp_fd, buffer.data(), buffer.size(), MSG_TRUNC | MSG_DONTWAIT);
+        if (n >= 0) {
+          if (static_cast<std::size_t>(n) > options.max_packet_bytes) {
+            counters.received.fetch_add(1);
+            counters.dropped_oversize.fetch_add(1);
+          } else {
+            (void)submit(std::span<const std::uint8_t>(buffer.data(), static_cast<std::size_t>(n)));
+          }
+        }
+      }
+      if (!options.quiet && options.stats_log_interval_s > 0 && std::chrono::steady_clock::now() >= next_log) {
+        std::fprintf(stderr, "%s\n", stats_line().c_str());
+        next_log += std::chrono::duration<double>(options.stats_log_interval_s);
+      }
+    }
+  }
+
+  void unity_loop() {
+    pollfd p{unity_fd, POLLIN, 0};
+    while (running.load()) {
+      if (::poll(&p, 1, 100) > 0 && (p.revents & POLLIN)) {
+        const int c = ::accept4(unity_fd, nullptr, nullptr, SOCK_CLOEXEC);
+        if (c >= 0) {
+          std::lock_guard lock(clients_mutex);
+          unity_clients.push_back(c);
+          counters.unity_clients.store(unity_clients.size());
+        }
+      }
+    }
+  }
+
+  std::string stats_line() const {
+    char line[400];
+    std::snprintf(line, sizeof line,
+                  "serve: %llu packets, %llu poses, dropped %llu oversize %llu malformed %llu invalid, %llu rejected, "
+                  "%llu viewers, %llu unity",
+                  static_cast<unsigned long long>(counters.received.load()), static_cast<unsigned long long>(counters.poses.load()),
+                  static_cast<unsigned long long>(counters.dropped_oversize.load()),
+                  static_cast<unsigned long long>(counters.dropped_malformed.load()),
+                  static_cast<unsigned long long>(counters.dropped_invalid.load()),
+                  static_cast<unsigned long long>(counters.rejected.load()),
+                  static_cast<unsigned long long>(counters.viewer_clients.load()),
+                  static_cast<unsigned long long>(counters.unity_clients.load()));
+    return line;
+  }
+
+  // ---- civetweb callbacks ----
+  static int on_stats(mg_connection* c, void* self) {
+    const std::string body = static_cast<Impl*>(self)->stats_json().dump();
+    mg_printf(c, "HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nCache-Control: no-store\r\nContent-Length: %zu\r\n\r\n",
+              body.size());
+    mg_write(c, body.data(), body.size());
+    return 200;
+  }
+  static int on_asset(mg_connection* c, void* self) {
+    const mg_request_info* info = mg_get_request_info(c);
+    const WebAsset* asset = find_web_asset(info->local_uri ? info->local_uri : "/", static_cast<Impl*>(self)->body);
+    if (!asset) {
+      mg_send_http_error(c, 404, "not found: %s (pages: /; data: /stats, /ws/viewer, /ws/capture)",
+                         info->local_uri ? info->local_uri : "");
+      return 404;
+    }
+    mg_printf(c, "HTTP/1.1 200 OK\r\nContent-Type: %s\r\nContent-Length: %zu\r\n\r\n", asset->content_type, asset->size);
+    mg_write(c, asset->data, asset->size);
+    return 200;
+  }
+  static int ws_connect(const mg_connection*, void*) { return 0; }
+  static void viewer_ready(mg_connection* c, void* self) {
+    Impl* s = static_cast<Impl*>(self);
+    std::lock_guard lock(s->clients_mutex);
+    s->viewers.insert(c);
+    s->counters.viewer_clients.store(s->viewers.size());
+  }
+  static int viewer_data(mg_connection*, int, char*, size_t, void*) { return 1; }
+  static void viewer_close(const mg_connection* c, void* self) {
+    Impl* s = static_cast<Impl*>(self);
+    std::lock_guard lock(s->clients_mutex);
+    s->viewers.erase(const_cast<mg_connection*>(c));
+    s->counters.viewer_clients.store(s->viewers.size());
+  }
+  static void capture_ready(mg_connection*, void*) {}
+  static int capture_data(mg_connection*, int bits, char* data, size_t len, void* self) {
+    const int opcode = bits & 0x0f;
+    if (opcode == MG_WEBSOCKET_OPCODE_TEXT || opcode == MG_WEBSOCKET_OPCODE_BINARY)
+      (void)static_cast<Impl*>(self)->submit(std::span<const std::uint8_t>(reinterpret_cast<const std::uint8_t*>(data), len));
+    return 1;  // keep the connection whatever it sent
+  }
+  static void capture_close(const mg_connection*, void*) {}
+
+  nlohmann::json stats_json() const {
+    nlohmann::json subjects = nlohmann::json::array();
+    for (int s = 0; s < engine.options().max_subjects; ++s)
+      if (engine.frames(s) > 0) subjects.push_back({{"subject", s}, {"frames", engine.frames(s)}});
+    return {{"received", counters.received.load()},
+            {"accepted", counters.accepted.load()},
+            {"poses", counters.poses.load()},
+            {"dropped", {{"oversize", counters.dropped_oversize.load()},
+                         {"malformed", counters.dropped_malformed.load()},
+                         {"invalid", counters.dropped_invalid.load()}}},
+            {"rejected", counters.rejected.load()},
+            {"vmc_send_errors", counters.vmc_send_errors.load()},
+            {"clients", {{"viewer", counters.viewer_clients.load()}, {"unity", counters.unity_clients.load()}}},
+            {"subjects", subjects},
+            {"recording_write_errors", recording ? recording->write_errors() : 0},
+            {"uptime_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count()},
+            {"max_packet_bytes", options.max_packet_bytes}};
+  }
+};
+
+Server::Server(const fusion::MethodWeights& weights, const body::BodyModel& body, std::optional<Calibration> calibration,
+               EngineOptions engine_options, ServerOptions options)
+    : impl_(std::make_unique<Impl>(weights, body, std::move(calibration), std::move(engine_options), std::move(options))) {}
+
+Server::~Server() { stop(); }
+
+void Server::start() {
+  Impl& s = *impl_;
+  const ServerOptions& o = s.options;
+  if (!o.record_path.empty()) {
+    RecordingHeader h;
+    h.weights = o.weights_name;
+    h.live_estimator = s.engine.options().estimator.conf_lo == fusion::EstimatorOptions::live_values().conf_lo;
+    h.max_subjects = s.engine.options().max_subjects;
+    h.calibration = s.engine.calibration();
+    s.recording = std::make_unique<RecordingWriter>(o.record_path, h, o.max_packet_bytes);
+  }
+  if (o.udp_port >= 0) {
+    s.udp_fd = bind_socket(SOCK_DGRAM, o.bind_address, o.udp_port, "--udp-port");
+    ::setsockopt(s.udp_fd, SOL_SOCKET, SO_RCVBUF, &o.udp_receive_buffer_bytes, sizeof o.udp_receive_buffer_bytes);
+    s.udp_bound = bound_port(s.udp_fd);
+  }
+  if (!o.vmc_target.empty()) {
+    const auto colon = o.vmc_target.rfind(':');
+    s.vmc_addr = resolve(o.vmc_target.substr(0, colon), std::stoi(o.vmc_target.substr(colon + 1)), "--vmc");
+    s.vmc_fd = ::socket(AF_INET, SOCK_DGRAM | SOCK_CLOEXEC, 0);
+    const int big = 1 << 20;
+    ::setsockopt(s.vmc_fd, SOL_SOCKET, SO_SNDBUF, &big, sizeof big);
+  }
+  if (o.unity_port >= 0) {
+    s.unity_fd = bind_socket(SOCK_STREAM, o.bind_address, o.unity_port, "--unity-port");
+    ::listen(s.unity_fd, 4);
+    s.unity_bound = bound_port(s.unity_fd);
+  }
+  if (o.http_port >= 0) {
+    int port = o.http_port;
+    if (port == 0) {  // civetweb reports the requested port, not the bound one: pick a free one first
+      const int probe = bind_socket(SOCK_STREAM, o.bind_address, 0, "--http-port");
+      port = bound_port(probe);
+      ::close(probe);
+    }
+    const std::string ports = o.bind_address + ":" + std::to_string(port);
+    const char* mg_options[] = {"listening_ports", ports.c_str(), nullptr};
+    mg_callbacks callbacks{};
+    mg_init_data init{};
+    init.callbacks = &callbacks;
+    init.user_data = &s;
+    init.configuration_options = mg_options;
+    char error_text[256] = {};
+    mg_error_data error{};
+    error.text = error_text;
+    error.text_buffer_size = sizeof error_text;
+    s.http = mg_start2(&init, &error);
+    if (!s.http) throw Error(ErrorKind::kIo, "--http-port: cannot listen on " + ports + ": " + error_text);
+    s.http_bound = port;
+    mg_set_request_handler(s.http, "/stats", &Impl::on_stats, &s);
+    mg_set_request_handler(s.http, "/", &Impl::on_asset, &s);
+    mg_set_websocket_handler(s.http, "/ws/viewer", &Impl::ws_connect, &Impl::viewer_ready, &Impl::viewer_data,
+                             &Impl::viewer_close, &s);
+    mg_set_websocket_handler(s.http, "/ws/capture", &Impl::ws_connect, &Impl::capture_ready, &Impl::capture_data,
+                             &Impl::capture_close, &s);
+  }
+  s.running = true;
+  if (s.udp_fd >= 0) s.udp_thread = std::thread([&s] { s.udp_loop(); });
+  if (s.unity_fd >= 0) s.unity_thread = std::thread([&s] { s.unity_loop(); });
+}
+
+void Server::stop() noexcept {
+  Impl& s = *impl_;
+  s.running = false;
+  if (s.udp_thread.joinable()) s.udp_thread.join();
+  if (s.unity_thread.joinable()) s.unity_thread.join();
+  if (s.http) {
+    mg_stop(s.http);
+    s.http = nullptr;
+  }
+  for (int* fd : {&s.udp_fd, &s.vmc_fd, &s.unity_fd})
+    if (*fd >= 0) {
+      ::close(*fd);
+      *fd = -1;
+    }
+  std::lock_guard lock(s.clients_mutex);
+  for (int c : s.unity_clients) ::close(c);
+  s.unity_clients.clear();
+}
+
+int Server::udp_port() const noexcept { return impl_->udp_bound; }
+int Server::http_port() const noexcept { return impl_->http_bound; }
+int Server::unity_port() const noexcept { return impl_->unity_bound; }
+Status Server::submit(std::span<const std::uint8_t> bytes, Transport) noexcept { return impl_->submit(bytes); }
+const ServerCounters& Server::counters() const noexcept { return impl_->counters; }
+nlohmann::json Server::stats_json() const { return impl_->stats_json(); }
+std::string Server::stats_line() const { return impl_->stats_line(); }
+
+}  // namespace robustcap::live
