@@ -8,6 +8,7 @@
 #include <span>
 #include <vector>
 
+#include "robustcap/body/keypoint_normalization.h"
 #include "robustcap/body/kinematics.h"
 #include "robustcap/nn/recurrent_net.h"
 
@@ -29,38 +30,17 @@ constexpr int kVelocityScale = 3;                          // rnn3 predicts m/s 
 constexpr float kFps = 60.0f;                              // the networks run at 60 fps
 constexpr int kFloorSamples = 11;                          // floor frozen after this many samples
 constexpr int kFloorMeanSamples = 6;                       // the floor is the mean of the last 6
-constexpr int kLeftHipLandmark = 23;                       // keeps its absolute position in rnn4's input
 constexpr std::array<int, kNumFeet> kFootJoint = {body::index(body::Joint::kLeftFoot),
                                                   body::index(body::Joint::kRightFoot)};
 constexpr float kRotationTolerance = 1e-3f;
 
 float sigmoid(float x) noexcept { return 1.0f / (1.0f + std::exp(-x)); }
 
-// Spec §4.3 step 3: bbox-scaled copy, every landmark but 23 relative to landmark 23.
-// Returns false when the bbox is degenerate (scale 0 or not finite).
+// Spec §4.3 step 3 into rnn4's input. False when the bbox is degenerate (scale 0 or not finite).
 bool normalise_landmarks(const Landmarks& k2, std::span<float> out) noexcept {
-  float min_x = k2[0][0], max_x = k2[0][0], min_y = k2[0][1], max_y = k2[0][1];
-  for (const auto& p : k2) {
-    min_x = std::min(min_x, p[0]);
-    max_x = std::max(max_x, p[0]);
-    min_y = std::min(min_y, p[1]);
-    max_y = std::max(max_y, p[1]);
-  }
-  const float scale = std::max(max_x - min_x, max_y - min_y);
-  if (!(scale > 0.0f) || !std::isfinite(scale)) return false;
-  const float ref_x = k2[kLeftHipLandmark][0] / scale;
-  const float ref_y = k2[kLeftHipLandmark][1] / scale;
-  for (int n = 0; n < kNumLandmarks; ++n) {
-    float x = k2[n][0] / scale, y = k2[n][1] / scale;
-    if (n != kLeftHipLandmark) {
-      x -= ref_x;
-      y -= ref_y;
-    }
-    out[3 * n] = x;
-    out[3 * n + 1] = y;
-    out[3 * n + 2] = k2[n][2];
-  }
-  return true;
+  static_assert(sizeof(Landmarks) == sizeof(float) * 3 * kNumLandmarks, "landmarks are 99 packed floats");
+  const std::span<const float> xyc(k2.front().data(), 3 * kNumLandmarks);
+  return body::normalize_keypoints(xyc, out.first(3 * kNumLandmarks));
 }
 
 void put_landmarks(const Landmarks& k2, std::span<float> out) noexcept {

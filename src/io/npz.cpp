@@ -138,6 +138,11 @@ void write_npz(const std::filesystem::path& path, const NpzFile& npz, bool compr
       zip_source_free(source);
       abandon("cannot add entry " + entry);
     }
+    // A fixed timestamp: the same arrays give the same bytes (reproducible synthesis, diffable files).
+    constexpr time_t kEntryTime = 946684800;  // 2000-01-01
+    if (zip_file_set_mtime(archive, static_cast<zip_uint64_t>(index), kEntryTime, 0) != 0) {
+      abandon("cannot set the time of " + entry);
+    }
     const zip_int32_t method = compress ? ZIP_CM_DEFLATE : ZIP_CM_STORE;
     if (zip_set_file_compression(archive, static_cast<zip_uint64_t>(index), method, 0) != 0) {
       abandon("cannot set compression of " + entry);

@@ -1,5 +1,7 @@
 #include "robustcap/synth/keypoints.h"
 
+#include "robustcap/body/keypoint_normalization.h"
+
 #include <algorithm>
 #include <cassert>
 #include <limits>
@@ -9,36 +11,17 @@
 
 namespace robustcap::synth {
 namespace {
-constexpr int kLeftHipLandmark = 23;  // carries the global position cue (spec §4.3)
+static_assert(sizeof(Vec3f) == 3 * sizeof(float), "Vec3f spans are packed (x, y, confidence) floats");
+std::span<const float> flat(std::span<const Vec3f> points) {
+  return {points.empty() ? nullptr : points.front().data(), 3 * points.size()};
 }
+}  // namespace
 
-float bbox_scale(std::span<const Vec3f> kp2d) {
-  if (kp2d.empty()) return 0.0f;
-  float x_lo = std::numeric_limits<float>::infinity(), y_lo = x_lo;
-  float x_hi = -x_lo, y_hi = -x_lo;
-  for (const Vec3f& p : kp2d) {
-    x_lo = std::min(x_lo, p.x());
-    x_hi = std::max(x_hi, p.x());
-    y_lo = std::min(y_lo, p.y());
-    y_hi = std::max(y_hi, p.y());
-  }
-  return std::max(x_hi - x_lo, y_hi - y_lo);
-}
+float bbox_scale(std::span<const Vec3f> kp2d) { return body::keypoint_bbox_scale(flat(kp2d)); }
 
 void normalize_keypoints(std::span<const Vec3f> in, std::span<Vec3f> out) {
   assert(in.size() == body::kNumLandmarks && out.size() == body::kNumLandmarks);
-  float s = bbox_scale(in);
-  if (!(s > 0.0f)) s = 1.0f;
-  const float hip_x = in[kLeftHipLandmark].x() / s;
-  const float hip_y = in[kLeftHipLandmark].y() / s;
-  for (std::size_t n = 0; n < in.size(); ++n) {
-    const float conf = in[n].z();
-    if (static_cast<int>(n) == kLeftHipLandmark) {
-      out[n] = Vec3f(hip_x, hip_y, conf);
-    } else {
-      out[n] = Vec3f(in[n].x() / s - hip_x, in[n].y() / s - hip_y, conf);
-    }
-  }
+  body::normalize_keypoints(flat(in), {out.front().data(), 3 * out.size()});
 }
 
 void project_keypoints(std::span<const Vec3f> p_camera, std::span<const float> confidence, std::span<Vec3f> kp2d) {

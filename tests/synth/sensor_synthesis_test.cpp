@@ -128,9 +128,8 @@ TEST(SensorNpz, SameSeedGivesIdenticalFiles) {
     EXPECT_EQ(io::serialize_npy(na.entries()[i].second), io::serialize_npy(nb.entries()[i].second))
         << na.entries()[i].first;
   }
-  // The archive bytes also hold each entry's modification time, which io::write_npz takes from the
-  // clock, so the comparison is over every entry's .npy bytes (all of the file's content).
-  EXPECT_EQ(file_bytes(a).size(), file_bytes(b).size());
+  // The whole files too (io::write_npz stamps every entry with a fixed time).
+  EXPECT_EQ(file_bytes(a), file_bytes(b));
   EXPECT_NE(na.at("kp2d").data, nc.at("kp2d").data);
 }
 

@@ -1,9 +1,7 @@
 #pragma once
 // 2D keypoints on the z = 1 plane: projection, detector noise (supplementary Eq. 2) and rnn4's
 // normalisation (spec §4.3 step 3).
-//
-// Note: the fusion layer cannot include synth (layer order), so the estimator keeps its own copy
-// of the normalisation; both follow spec §4.3 step 3 and are tested against it.
+// The normalisation itself lives in body/keypoint_normalization.h, shared with the estimator.
 #include <random>
 #include <span>
 
