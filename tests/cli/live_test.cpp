@@ -1,0 +1,364 @@
+// End-to-end on loopback: `robustcap simulate` streams a CMU clip to `robustcap serve`; the poses
+// received over WebSocket and over VMC (an OSC parser written here, independent of the server's
+// encoder) match `robustcap run` on the same sensors, in order, none missing; the recording
+// replays bit-exactly. Every wait is bounded.
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <signal.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <mutex>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <nlohmann/json.hpp>
+
+#include "robustcap/io/npy.h"
+
+namespace fs = std::filesystem;
+
+namespace robustcap {
+namespace {
+
+const fs::path kData = ROBUSTCAP_TEST_DATA_DIR;
+const fs::path kWeights = kData / "reference" / "w64" / "weights.pt";
+const fs::path kClip = kData / "live" / "cmu_02_01_2s.bvh";
+constexpr int kFrames = 120;  // the 2-s clip at 60 Hz
+constexpr int kBones = 22;    // humanoid bones the body drives
+using Clock = std::chrono::steady_clock;
+
+std::string slurp(const fs::path& p) {
+  std::ifstream f(p);
+  std::stringstream s;
+  s << f.rdbuf();
+  return s.str();
+}
+
+// ---- an OSC parser (OSC 1.0: big-endian, 4-byte padded strings) ----
+struct OscMessage {
+  std::string address;
+  std::string name;          // first string argument
+  std::vector<float> floats;
+};
+std::uint32_t be32(const std::uint8_t* p) { return (std::uint32_t(p[0]) << 24) | (p[1] << 16) | (p[2] << 8) | p[3]; }
+bool osc_string(const std::uint8_t* data, std::size_t size, std::size_t& pos, std::string& out) {
+  const std::size_t start = pos;
+  while (pos < size && data[pos] != 0) ++pos;
+  if (pos >= size) return false;
+  out.assign(reinterpret_cast<const char*>(data + start), pos - start);
+  pos = (pos + 4) & ~std::size_t{3};
+  return pos <= size;
+}
+bool parse_osc_message(const std::uint8_t* data, std::size_t size, OscMessage& m) {
+  std::size_t pos = 0;
+  std::string tags;
+  if (!osc_string(data, size, pos, m.address) || !osc_string(data, size, pos, tags) || tags.empty() || tags[0] != ',')
+    return false;
+  for (char t : tags.substr(1)) {
+    if (t == 's') {
+      std::string s;
+      if (!osc_string(data, size, pos, s)) return false;
+      if (m.name.empty()) m.name = s;
+    } else if (t == 'f' || t == 'i') {
+      if (pos + 4 > size) return false;
+      const std::uint32_t u = be32(data + pos);
+      float f;
+      if (t == 'f') std::memcpy(&f, &u, 4);
+      else f = static_cast<float>(static_cast<std::int32_t>(u));
+      m.floats.push_back(f);
+      pos += 4;
+    } else {
+      return false;
+    }
+  }
+  return pos == size;
+}
+bool parse_osc_bundle(const std::uint8_t* data, std::size_t size, std::vector<OscMessage>& out) {
+  if (size < 16 || std::memcmp(data, "#bundle\0", 8) != 0) return false;
+  std::size_t pos = 16;
+  while (pos < size) {
+    if (pos + 4 > size) return false;
+    const std::uint32_t n = be32(data + pos);
+    pos += 4;
+    if (n % 4 || pos + n > size) return false;
+    OscMessage m;
+    if (!parse_osc_message(data + pos, n, m)) return false;
+    out.push_back(std::move(m));
+    pos += n;
+  }
+  return true;
+}
+
+// ---- a WebSocket client (RFC 6455, receive side only) ----
+class WsClient {
+ public:
+  bool connect(int port, const std::string& path) {
+    fd_ = ::socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_port = htons(static_cast<std::uint16_t>(port));
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    if (::connect(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) return false;
+    const std::string req = "GET " + path + " HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                            "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n";
+    if (::send(fd_, req.data(), req.size(), 0) != static_cast<ssize_t>(req.size())) return false;
+    std::string head;
+    char c;
+    while (head.find("\r\n\r\n") == std::string::npos) {
+      if (!read_exact(reinterpret_cast<std::uint8_t*>(&c), 1, 5000)) return false;
+      head += c;
+    }
+    return head.rfind("HTTP/1.1 101", 0) == 0;
+  }
+  // The next text message, or false after `timeout_ms` without one.
+  bool next_text(std::string& out, int timeout_ms) {
+    std::uint8_t h[2];
+    if (!read_exact(h, 2, timeout_ms)) return false;
+    std::uint64_t n = h[1] & 0x7f;
+    if (n == 126) {
+      std::uint8_t b[2];
+      if (!read_exact(b, 2, 1000)) return false;
+      n = (b[0] << 8) | b[1];
+    } else if (n == 127) {
+      std::uint8_t b[8];
+      if (!read_exact(b, 8, 1000)) return false;
+      n = 0;
+      for (int k = 0; k < 8; ++k) n = (n << 8) | b[k];
+    }
+    out.resize(n);
+    if (n && !read_exact(reinterpret_cast<std::uint8_t*>(out.data()), n, 1000)) return false;
+    return (h[0] & 0x0f) == 1 ? true : next_text(out, timeout_ms);
+  }
+  ~WsClient() {
+    if (fd_ >= 0) ::close(fd_);
+  }
+
+ private:
+  bool read_exact(std::uint8_t* p, std::size_t n, int timeout_ms) {
+    while (n) {
+      pollfd pf{fd_, POLLIN, 0};
+      if (::poll(&pf, 1, timeout_ms) <= 0) return false;
+      const ssize_t r = ::recv(fd_, p, n, 0);
+      if (r <= 0) return false;
+      p += r;
+      n -= static_cast<std::size_t>(r);
+    }
+    return true;
+  }
+  int fd_ = -1;
+};
+
+class LiveCli : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / ("robustcap_cli_live_" + std::to_string(::getpid()) + "_" +
+                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::create_directories(dir_);
+  }
+  void TearDown() override {
+    if (server_ > 0) {
+      ::kill(server_, SIGKILL);
+      ::waitpid(server_, nullptr, 0);
+    }
+    fs::remove_all(dir_);
+  }
+  // Starts `robustcap serve ARGS` with stdout in a file; returns its "serve: udp ..." line.
+  std::string start_server(const std::vector<std::string>& args) {
+    const fs::path out = dir_ / "serve.out";
+    server_ = ::fork();
+    if (server_ == 0) {
+      std::freopen(out.c_str(), "w", stdout);
+      std::freopen((dir_ / "serve.err").c_str(), "w", stderr);
+      std::vector<char*> argv{const_cast<char*>(ROBUSTCAP_CLI), const_cast<char*>("serve")};
+      for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+      argv.push_back(nullptr);
+      ::execv(ROBUSTCAP_CLI, argv.data());
+      ::_exit(127);
+    }
+    const auto deadline = Clock::now() + std::chrono::seconds(20);
+    while (Clock::now() < deadline) {
+      const std::string s = slurp(out);
+      if (s.find('\n') != std::string::npos) return s;
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    return {};
+  }
+  static int port_after(const std::string& text, const std::string& key) {
+    const auto p = text.find(key);
+    return p == std::string::npos ? -1 : std::atoi(text.c_str() + p + key.size());
+  }
+  int stop_server() {
+    ::kill(server_, SIGTERM);
+    int status = 0;
+    ::waitpid(server_, &status, 0);
+    server_ = -1;
+    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  }
+  int cli(const std::string& args) {
+    const std::string cmd = std::string(ROBUSTCAP_CLI) + " " + args + " >" + (dir_ / "cli.out").string() + " 2>&1";
+    const int status = std::system(cmd.c_str());
+    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  }
+  fs::path dir_;
+  pid_t server_ = -1;
+};
+
+TEST_F(LiveCli, SimulatedRigToServerMatchesRunOverWebSocketAndVmc) {
+  // The VMC receiver: our own socket, before the server starts sending.
+  const int vmc_fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(::bind(vmc_fd, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
+  socklen_t len = sizeof a;
+  ::getsockname(vmc_fd, reinterpret_cast<sockaddr*>(&a), &len);
+  const int big = 8 << 20;
+  ::setsockopt(vmc_fd, SOL_SOCKET, SO_RCVBUF, &big, sizeof big);
+  const std::string vmc_target = "127.0.0.1:" + std::to_string(ntohs(a.sin_port));
+
+  const fs::path rec = dir_ / "session.rec";
+  const std::string line = start_server({"--weights", kWeights.string(), "--udp-port", "0", "--http-port", "0",
+                                         "--unity-port", "-1", "--vmc", vmc_target, "--record", rec.string(), "-q"});
+  ASSERT_FALSE(line.empty()) << slurp(dir_ / "serve.err");
+  const int udp_port = port_after(line, "udp 127.0.0.1:");
+  const int http_port = port_after(line, "http://127.0.0.1:");
+  ASSERT_GT(udp_port, 0) << line;
+  ASSERT_GT(http_port, 0) << line;
+
+  WsClient ws;
+  ASSERT_TRUE(ws.connect(http_port, "/ws/viewer"));
+  std::vector<nlohmann::json> ws_poses;
+  std::thread ws_reader([&] {
+    std::string msg;
+    while (static_cast<int>(ws_poses.size()) < kFrames && ws.next_text(msg, 15000)) ws_poses.push_back(nlohmann::json::parse(msg));
+  });
+  std::vector<std::vector<OscMessage>> bundles;
+  int bad_bundles = 0;
+  std::thread vmc_reader([&] {
+    std::vector<std::uint8_t> buf(65536);
+    const auto deadline = Clock::now() + std::chrono::seconds(30);
+    while (static_cast<int>(bundles.size()) < kFrames && Clock::now() < deadline) {
+      pollfd pf{vmc_fd, POLLIN, 0};
+      if (::poll(&pf, 1, 200) <= 0) continue;
+      const ssize_t n = ::recv(vmc_fd, buf.data(), buf.size(), 0);
+      std::vector<OscMessage> msgs;
+      if (n > 0 && parse_osc_bundle(buf.data(), static_cast<std::size_t>(n), msgs)) bundles.push_back(std::move(msgs));
+      else ++bad_bundles;
+    }
+  });
+  const fs::path sensors = dir_ / "streamed.npz";
+  const int sim = cli("simulate " + kClip.string() + " --to 127.0.0.1:" + std::to_string(udp_port) + " --fast --write-sensors " +
+                      sensors.string());
+  ws_reader.join();
+  vmc_reader.join();
+  ::close(vmc_fd);
+  ASSERT_EQ(sim, 0) << slurp(dir_ / "cli.out");
+  EXPECT_EQ(stop_server(), 0);
+
+  ASSERT_EQ(cli("run " + sensors.string() + " --weights " + kWeights.string() + " --live -o " + (dir_ / "run.npz").string()), 0)
+      << slurp(dir_ / "cli.out");
+  const io::NpzFile run = io::read_npz(dir_ / "run.npz");
+  const std::vector<float> pose = run.at("pose").to_f32(), tran = run.at("tran").to_f32();
+  ASSERT_EQ(pose.size(), static_cast<std::size_t>(kFrames) * 24 * 9);
+
+  // WebSocket: every frame, in order, equal to run within 1e-5.
+  ASSERT_EQ(static_cast<int>(ws_poses.size()), kFrames);
+  for (int t = 0; t < kFrames; ++t) {
+    const auto& m = ws_poses[t];
+    ASSERT_EQ(m["frame"].get<int>(), t);
+    ASSERT_EQ(m["seq"].get<int>(), t);
+    const auto rot = m["rotations"].get<std::vector<float>>();
+    ASSERT_EQ(rot.size(), 216u);
+    for (int k = 0; k < 216; ++k) ASSERT_NEAR(rot[k], pose[t * 216 + k], 1e-5) << "frame " << t << " entry " << k;
+    const auto p = m["p_camera_root"].get<std::vector<float>>();
+    for (int d = 0; d < 3; ++d) ASSERT_NEAR(p[d], tran[t * 3 + d], 1e-5) << "frame " << t;
+  }
+
+  // VMC: every bone every frame; Root/Pos and each bone's rotation equal run's, after undoing the
+  // documented frame change (model frame = camera_R_model^T camera frame, Unity = X mirrored).
+  EXPECT_EQ(bad_bundles, 0);
+  ASSERT_EQ(static_cast<int>(bundles.size()), kFrames);
+  const auto Rcm_v = ws_poses[0]["camera_R_model"].get<std::vector<float>>();
+  Eigen::Matrix3f Rcm;
+  for (int k = 0; k < 9; ++k) Rcm(k / 3, k % 3) = Rcm_v[k];
+  const Eigen::Matrix3f mirror = Eigen::Vector3f(-1, 1, 1).asDiagonal();
+  const std::map<std::string, int> bone_joint = {
+      {"Hips", 0}, {"LeftUpperLeg", 1}, {"RightUpperLeg", 2}, {"Spine", 3}, {"LeftLowerLeg", 4}, {"RightLowerLeg", 5},
+      {"Chest", 6}, {"LeftFoot", 7}, {"RightFoot", 8}, {"UpperChest", 9}, {"LeftToes", 10}, {"RightToes", 11},
+      {"Neck", 12}, {"LeftShoulder", 13}, {"RightShoulder", 14}, {"Head", 15}, {"LeftUpperArm", 16},
+      {"RightUpperArm", 17}, {"LeftLowerArm", 18}, {"RightLowerArm", 19}, {"LeftHand", 20}, {"RightHand", 21}};
+  const auto run_rotation = [&](int t, int j) {
+    Eigen::Matrix3f R;
+    for (int k = 0; k < 9; ++k) R(k / 3, k % 3) = pose[t * 216 + j * 9 + k];
+    return R;
+  };
+  const auto vmc_rotation = [&](const OscMessage& m) {
+    // VMC (x, y, z, w) in Unity's frame -> the right-handed rotation: conjugate by the X mirror.
+    const Eigen::Quaternionf q(m.floats[6], m.floats[3], m.floats[4], m.floats[5]);
+    return Eigen::Matrix3f(mirror * q.normalized().toRotationMatrix() * mirror);
+  };
+  for (int t = 0; t < kFrames; ++t) {
+    std::map<std::string, const OscMessage*> bones;
+    const OscMessage* root = nullptr;
+    bool ok_seen = false, time_seen = false;
+    for (const auto& m : bundles[t]) {
+      if (m.address == "/VMC/Ext/Bone/Pos" && m.floats.size() == 7) bones[m.name] = &m;
+      if (m.address == "/VMC/Ext/Root/Pos" && m.floats.size() == 7) root = &m;
+      ok_seen = ok_seen || (m.address == "/VMC/Ext/OK" && m.floats.size() == 1 && m.floats[0] == 1);
+      time_seen = time_seen || m.address == "/VMC/Ext/T";
+    }
+    ASSERT_TRUE(ok_seen && time_seen) << "frame " << t;
+    ASSERT_EQ(static_cast<int>(bones.size()), kBones) << "frame " << t;
+    ASSERT_NE(root, nullptr) << "frame " << t;
+    const Eigen::Vector3f p_model = Rcm.transpose() * Eigen::Vector3f(tran[t * 3], tran[t * 3 + 1], tran[t * 3 + 2]);
+    EXPECT_NEAR(root->floats[0], -p_model.x(), 1e-5);
+    EXPECT_NEAR(root->floats[1], p_model.y(), 1e-5);
+    EXPECT_NEAR(root->floats[2], p_model.z(), 1e-5);
+    EXPECT_LT((vmc_rotation(*root) - Rcm.transpose() * run_rotation(t, 0)).cwiseAbs().maxCoeff(), 1e-5) << "frame " << t;
+    for (const auto& [name, joint] : bone_joint) {
+      ASSERT_TRUE(bones.count(name)) << name;
+      const Eigen::Matrix3f expected = joint == 0 ? Eigen::Matrix3f::Identity() : run_rotation(t, joint);
+      EXPECT_LT((vmc_rotation(*bones[name]) - expected).cwiseAbs().maxCoeff(), 1e-5) << "frame " << t << " " << name;
+    }
+  }
+
+  // The recording replays bit-exactly.
+  EXPECT_EQ(cli("replay " + rec.string() + " --weights " + kWeights.string()), 0) << slurp(dir_ / "cli.out");
+  EXPECT_NE(slurp(dir_ / "cli.out").find("120 recorded poses, 120 replayed: bit-exact"), std::string::npos)
+      << slurp(dir_ / "cli.out");
+}
+
+TEST_F(LiveCli, BadOptionsAreOneLineErrors) {
+  EXPECT_EQ(cli("serve --weights " + kWeights.string() + " --vmc nohost --duration-s 1"), 2);
+  EXPECT_NE(slurp(dir_ / "cli.out").find("--vmc: expected HOST:PORT"), std::string::npos);
+  EXPECT_EQ(cli("simulate " + kClip.string() + " --to 127.0.0.1:0"), 2);
+  EXPECT_EQ(cli("simulate " + kClip.string() + " --to 127.0.0.1:9 --dropout 9:1-2"), 2);
+  EXPECT_NE(slurp(dir_ / "cli.out").find("--dropout '9:1-2'"), std::string::npos);
+  EXPECT_EQ(cli("simulate " + kClip.string() + " --to 127.0.0.1:9 --format xml"), 2);
+  std::ofstream(dir_ / "bad.rec") << "not a recording";
+  EXPECT_EQ(cli("replay " + (dir_ / "bad.rec").string() + " --weights " + kWeights.string()), 2);
+  EXPECT_NE(slurp(dir_ / "cli.out").find("expected a robustcap recording"), std::string::npos);
+  for (const char* cmd : {"serve", "simulate", "replay"}) {
+    EXPECT_EQ(cli(std::string(cmd) + " --help"), 0);
+    EXPECT_NE(slurp(dir_ / "cli.out").find("--"), std::string::npos);
+  }
+}
+
+}  // namespace
+}  // namespace robustcap
