@@ -77,7 +77,11 @@ struct LiveEngine::Subject {
   std::uint64_t frames = 0;
   Subject(const fusion::MethodWeights& w, const body::BodyModel& b, const fusion::EstimatorOptions& o)
       : estimator(w, b, o) {
-    for (auto& lm : frame.kp2d) lm = {0.0f, 0.0f, 0.0f};  // no camera yet: confidence 0, IMU-only
+    // No camera frame yet: confidence 0 (IMU-only), like the authors' "no detection" keypoints
+    // (spec §10.5), but on a fixed grid instead of random values so that a replay is bit-exact; the
+    // points must not coincide because a first frame runs the visual branch whatever the confidence.
+    for (int n = 0; n < body::kNumLandmarks; ++n)
+      frame.kp2d[n] = {static_cast<float>(n % 6) / 5.0f - 0.5f, static_cast<float>(n / 6) / 5.0f - 0.5f, 0.0f};
     for (auto& R : frame.R_camera_bone) R = Mat3f::Identity();
   }
 };
