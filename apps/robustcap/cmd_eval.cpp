@@ -14,6 +14,7 @@
 #include "robustcap/eval/dataset.h"
 #include "robustcap/eval/metrics.h"
 #include "robustcap/eval/report.h"
+#include "robustcap/eval/sequence_evaluation.h"
 #include "robustcap/io/npy.h"
 
 namespace robustcap::cli {
@@ -85,49 +86,33 @@ eval::SequenceReport evaluate_pair(const fs::path& result_path, const fs::path& 
   const auto gt_pose_v = gt_pose_a.to_f32(ts + ": gt_pose");
   check_finite(pose_v, rs + ": pose");
   check_finite(gt_pose_v, ts + ": gt_pose");
-  std::vector<Vec3f> tran, gt_tran;
-  if (result.contains("tran")) tran = to_points(floats(result, "tran", {T, 3}));
-  if (truth.contains("gt_tran")) gt_tran = to_points(floats(truth, "gt_tran", {T, 3}));
-  const bool has_translation = evaluate_translation && !tran.empty() && !gt_tran.empty();
-
-  double fps = 60.0;
-  if (truth.contains("fps")) fps = truth.at("fps").scalar(ts + ": fps");
-  eval::MetricsOptions options;
-  options.fps = fps;
-  options.evaluate_translation = has_translation;
-  options.validate();
-
-  const std::vector<Mat3f> pose = to_rotations(pose_v), gt_pose = to_rotations(gt_pose_v);
-  const eval::MotionView predicted{pose, has_translation ? std::span<const Vec3f>(tran) : std::span<const Vec3f>{},
-                                   static_cast<int>(T)};
-  const eval::MotionView true_motion{gt_pose, has_translation ? std::span<const Vec3f>(gt_tran) : std::span<const Vec3f>{},
-                                     static_cast<int>(T)};
-
-  eval::SequenceReport report;
-  report.name = result_path.stem().string();
-  report.fps = fps;
-  report.metrics = eval::evaluate_sequence(model, predicted, true_motion, options, rs, ts);
-  if (result.contains("confidence")) {
-    report.confidence = floats(result, "confidence", {T});
-  }
+  fusion::SequenceResult predicted;
+  predicted.frames = static_cast<int>(T);
+  predicted.pose = to_rotations(pose_v);
+  if (result.contains("tran")) predicted.p_camera_root = to_points(floats(result, "tran", {T, 3}));
+  if (result.contains("confidence")) predicted.confidence = floats(result, "confidence", {T});
   if (result.contains("contact")) {
     const auto c = floats(result, "contact", {T, 2});
-    report.contact.resize(static_cast<std::size_t>(T));
-    for (std::size_t t = 0; t < report.contact.size(); ++t) report.contact[t] = {c[2 * t], c[2 * t + 1]};
+    predicted.contact.resize(static_cast<std::size_t>(T));
+    for (std::size_t t = 0; t < predicted.contact.size(); ++t) predicted.contact[t] = {c[2 * t], c[2 * t + 1]};
   }
+
+  eval::TruthSequence true_sequence;
+  true_sequence.frames = static_cast<int>(T);
+  true_sequence.gt_pose = to_rotations(gt_pose_v);
+  if (truth.contains("gt_tran")) true_sequence.gt_tran = to_points(floats(truth, "gt_tran", {T, 3}));
+  if (truth.contains("fps")) true_sequence.fps = truth.at("fps").scalar(ts + ": fps");
   if (const io::NpyArray* episodes = truth.find("episodes")) {
     const auto texts = episodes->to_strings(ts + ": episodes");
     for (std::size_t i = 0; i < texts.size(); ++i)
-      report.episodes.push_back(eval::parse_episode_mark(texts[i], ts + ": episodes[" + std::to_string(i) + "]"));
+      true_sequence.episodes.push_back(eval::parse_episode_mark(texts[i], ts + ": episodes[" + std::to_string(i) + "]"));
   }
-  // The 3D view shows both in the camera frame; with no translation both stand at the origin.
-  const eval::MotionView view_pred{pose, tran.empty() || gt_tran.empty() ? std::span<const Vec3f>{} : std::span<const Vec3f>(tran),
-                                   static_cast<int>(T)};
-  const eval::MotionView view_true{gt_pose, tran.empty() || gt_tran.empty() ? std::span<const Vec3f>{} : std::span<const Vec3f>(gt_tran),
-                                   static_cast<int>(T)};
-  report.predicted_joints = eval::posed_joints(model.body(), view_pred);
-  report.true_joints = eval::posed_joints(model.body(), view_true);
-  return report;
+
+  eval::SequenceEvaluationOptions options;
+  options.evaluate_translation = evaluate_translation;
+  options.result_name = rs;
+  options.truth_name = ts;
+  return eval::evaluate_result(model, result_path.stem().string(), predicted, true_sequence, options);
 }
 
 std::vector<std::pair<fs::path, fs::path>> pair_files(const fs::path& results, const fs::path& truths) {

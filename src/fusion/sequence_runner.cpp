@@ -1,0 +1,187 @@
+#include "robustcap/fusion/sequence_runner.h"
+
+#include <cmath>
+#include <initializer_list>
+
+#include "robustcap/base/error.h"
+
+namespace robustcap::fusion {
+namespace {
+
+constexpr float kRotationTolerance = 1e-3f;  // same as Estimator::validate_frame
+constexpr float kGravityNormTolerance = 0.01f;
+
+[[noreturn]] void fail(ErrorKind kind, const std::string& message) { throw Error(kind, message); }
+
+// A float32 array of shape [T, dims...] (T = -1: any), checked by name.
+const io::NpyArray& f32_array(const io::NpzFile& npz, const std::string& key, std::initializer_list<std::int64_t> dims) {
+  const io::NpyArray& a = npz.at_shape(key, dims);
+  if (a.dtype != io::DType::kF4)
+    fail(ErrorKind::kDtype, npz.source() + ": " + key + " is " + a.descr() + ", expected <f4 (float32)");
+  return a;
+}
+
+std::optional<Vec3f> optional_vec3(const io::NpzFile& npz, const std::string& key) {
+  if (!npz.contains(key)) return std::nullopt;
+  const auto v = f32_array(npz, key, {3}).to_f32();
+  const Vec3f x(v[0], v[1], v[2]);
+  if (!x.allFinite()) fail(ErrorKind::kValue, npz.source() + ": " + key + ": expected finite values, got a NaN or inf");
+  return x;
+}
+
+// Checks every frame, naming the array, frame and entry of the first problem. Estimator::step
+// would reject the same frames, but only with a Status mid-run; the file is refused up front.
+void check_frames(const SensorRecording& r) {
+  const std::string& src = r.source;
+  for (int t = 0; t < r.frames; ++t) {
+    for (int i = 0; i < body::kNumImus; ++i) {
+      for (int d = 0; d < 3; ++d) {
+        const float v = r.imu_acc[(t * 6 + i) * 3 + d];
+        if (!std::isfinite(v))
+          fail(ErrorKind::kValue, src + ": imu_acc frame " + std::to_string(t) + " imu " + std::to_string(i) +
+                                      ": expected a finite value, got " + std::to_string(v));
+      }
+      Mat3f R;
+      for (int k = 0; k < 9; ++k) R(k / 3, k % 3) = r.imu_ori[(t * 6 + i) * 9 + k];
+      if (!R.allFinite())
+        fail(ErrorKind::kValue, src + ": imu_ori frame " + std::to_string(t) + " imu " + std::to_string(i) +
+                                    ": expected finite values, got a NaN or inf");
+      const float orth = (R.transpose() * R - Mat3f::Identity()).cwiseAbs().maxCoeff();
+      const float det = R.determinant();
+      if (orth > kRotationTolerance || std::abs(det - 1.0f) > kRotationTolerance)
+        fail(ErrorKind::kValue, src + ": imu_ori frame " + std::to_string(t) + " imu " + std::to_string(i) +
+                                    ": expected a rotation matrix (|R^T R - I| <= 1e-3, det 1), got |R^T R - I| = " +
+                                    std::to_string(orth) + ", det = " + std::to_string(det));
+    }
+    for (int n = 0; n < body::kNumLandmarks; ++n) {
+      for (int d = 0; d < 3; ++d) {
+        const float v = r.kp2d[(t * 33 + n) * 3 + d];
+        if (!std::isfinite(v))
+          fail(ErrorKind::kValue, src + ": kp2d frame " + std::to_string(t) + " landmark " + std::to_string(n) +
+                                      ": expected a finite value, got " + std::to_string(v));
+      }
+      const float conf = r.kp2d[(t * 33 + n) * 3 + 2];
+      if (conf < 0.0f || conf > 1.0f)
+        fail(ErrorKind::kValue, src + ": kp2d frame " + std::to_string(t) + " landmark " + std::to_string(n) +
+                                    ": expected a confidence in [0,1], got " + std::to_string(conf));
+    }
+  }
+}
+
+}  // namespace
+
+SensorRecording read_sensor_recording(const io::NpzFile& npz) {
+  SensorRecording r;
+  r.source = npz.source();
+  const std::string& src = r.source;
+  const io::NpyArray& ori_a = f32_array(npz, "imu_ori", {-1, 6, 3, 3});
+  r.frames = static_cast<int>(ori_a.shape[0]);
+  const int T = r.frames;
+  if (T == 0) fail(ErrorKind::kShape, src + ": imu_ori is " + ori_a.shape_text() + ", expected at least one frame");
+  r.imu_ori = ori_a.to_f32();
+  r.imu_acc = f32_array(npz, "imu_acc", {T, 6, 3}).to_f32();
+  r.kp2d = f32_array(npz, "kp2d", {T, 33, 3}).to_f32();
+  if (!npz.contains("fps")) fail(ErrorKind::kMissing, src + ": no array 'fps' (expected the frame rate, 60)");
+  r.fps = npz.at("fps").scalar("fps");
+  if (std::abs(r.fps - kNetworkFps) > 1e-6)
+    fail(ErrorKind::kUnsupported,
+         src + ": fps: expected 60 (the networks' rate; resample first), got " + std::to_string(r.fps));
+  r.gravity = optional_vec3(npz, "gravity");
+  r.first_tran = optional_vec3(npz, "first_tran");
+  // Without a known first root the sequence starts from rnn6's estimate (spec §5.3).
+  r.first_frame = !r.first_tran.has_value();
+  if (npz.contains("first_frame")) r.first_frame = npz.at("first_frame").scalar("first_frame") != 0;
+  check_frames(r);
+  if (r.gravity && std::abs(r.gravity->norm() - 1.0f) > kGravityNormTolerance)
+    fail(ErrorKind::kValue, src + ": gravity: expected a unit vector, got norm " + std::to_string(r.gravity->norm()));
+  return r;
+}
+
+SensorRecording read_sensor_recording(const std::filesystem::path& path) {
+  return read_sensor_recording(io::read_npz(path));
+}
+
+void disable_vision(SensorRecording& recording) noexcept {
+  for (std::size_t i = 2; i < recording.kp2d.size(); i += 3) recording.kp2d[i] = 0.0f;
+}
+
+std::array<int, kNumConfidenceRegimes> SequenceResult::regime_counts() const noexcept {
+  std::array<int, kNumConfidenceRegimes> counts{};
+  for (const ConfidenceRegime r : regime) ++counts[static_cast<int>(r)];
+  return counts;
+}
+
+void run_sequence(Estimator& estimator, const SensorRecording& recording, SequenceResult& out,
+                  const SequenceProgress& progress) {
+  const int T = recording.frames;
+  if (recording.imu_ori.size() != static_cast<std::size_t>(T) * 6 * 9 ||
+      recording.imu_acc.size() != static_cast<std::size_t>(T) * 6 * 3 ||
+      recording.kp2d.size() != static_cast<std::size_t>(T) * 33 * 3)
+    fail(ErrorKind::kShape, recording.source + ": expected arrays of " + std::to_string(T) +
+                                " frames (imu_ori T*54, imu_acc T*18, kp2d T*99 floats), got " +
+                                std::to_string(recording.imu_ori.size()) + ", " + std::to_string(recording.imu_acc.size()) +
+                                ", " + std::to_string(recording.kp2d.size()));
+  estimator.reset();
+  if (recording.gravity) estimator.set_gravity(*recording.gravity);
+
+  out.frames = T;
+  out.fps = recording.fps;
+  out.pose.assign(static_cast<std::size_t>(T) * body::kNumJoints, Mat3f::Identity());
+  out.p_camera_root.assign(static_cast<std::size_t>(T), Vec3f::Zero());
+  out.confidence.assign(static_cast<std::size_t>(T), 0.0f);
+  out.contact.assign(static_cast<std::size_t>(T), {0.0f, 0.0f});
+  out.regime.assign(static_cast<std::size_t>(T), ConfidenceRegime::kLow);
+
+  SensorFrame frame;
+  FrameOptions frame_options;
+  Estimate estimate;
+  const float* kp = recording.kp2d.data();
+  const float* acc = recording.imu_acc.data();
+  const float* ori = recording.imu_ori.data();
+  for (int t = 0; t < T; ++t) {
+    for (int n = 0; n < 33; ++n)
+      for (int d = 0; d < 3; ++d) frame.kp2d[n][d] = kp[(t * 33 + n) * 3 + d];
+    for (int i = 0; i < 6; ++i) {
+      for (int d = 0; d < 3; ++d) frame.acc_camera[i][d] = acc[(t * 6 + i) * 3 + d];
+      for (int k = 0; k < 9; ++k) frame.R_camera_bone[i](k / 3, k % 3) = ori[(t * 6 + i) * 9 + k];
+    }
+    frame_options.first_frame = t == 0 && recording.first_frame;
+    frame_options.first_tran = t == 0 ? recording.first_tran : std::nullopt;
+    const Status status = estimator.step(frame, frame_options, estimate);
+    if (!status.ok())
+      fail(status.kind(), recording.source + ": frame " + std::to_string(t) + ": " + std::string(status.message()));
+    for (int j = 0; j < body::kNumJoints; ++j) out.pose[static_cast<std::size_t>(t) * body::kNumJoints + j] = estimate.local_rotations[j];
+    out.p_camera_root[t] = estimate.p_camera_root;
+    out.confidence[t] = static_cast<float>(estimate.confidence);
+    out.contact[t] = estimate.contact;
+    out.regime[t] = estimate.branches.high   ? ConfidenceRegime::kHigh
+                    : estimate.branches.lerp ? ConfidenceRegime::kLerp
+                                             : ConfidenceRegime::kLow;
+    if (progress.report && progress.every_frames > 0 && (t + 1) % progress.every_frames == 0) progress.report(t + 1, T);
+  }
+}
+
+io::NpzFile to_result_npz(const SequenceResult& result, const std::string& source) {
+  const int T = result.frames;
+  std::vector<float> pose(static_cast<std::size_t>(T) * body::kNumJoints * 9), tran(static_cast<std::size_t>(T) * 3),
+      contact(static_cast<std::size_t>(T) * 2);
+  for (std::size_t i = 0; i < result.pose.size(); ++i)
+    for (int k = 0; k < 9; ++k) pose[i * 9 + static_cast<std::size_t>(k)] = result.pose[i](k / 3, k % 3);
+  for (int t = 0; t < T; ++t) {
+    for (int d = 0; d < 3; ++d) tran[static_cast<std::size_t>(t) * 3 + d] = result.p_camera_root[t][d];
+    contact[static_cast<std::size_t>(t) * 2] = result.contact[t][0];
+    contact[static_cast<std::size_t>(t) * 2 + 1] = result.contact[t][1];
+  }
+  io::NpzFile npz(source);
+  npz.set("pose", io::NpyArray::from_f32({T, 24, 3, 3}, pose));
+  npz.set("tran", io::NpyArray::from_f32({T, 3}, tran));
+  npz.set("confidence", io::NpyArray::from_f32({T}, result.confidence));
+  npz.set("contact", io::NpyArray::from_f32({T, 2}, contact));
+  return npz;
+}
+
+void write_result_file(const std::filesystem::path& path, const SequenceResult& result) {
+  io::write_npz(path, to_result_npz(result, path.string()));
+}
+
+}  // namespace robustcap::fusion
