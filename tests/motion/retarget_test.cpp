@@ -211,32 +211,84 @@ INSTANTIATE_TEST_SUITE_P(Cmu, RetargetClip,
 
 TEST(Retarget, WalkKeepsTheLowestFootOnTheFloor) {
   // Floor = 5th percentile of the per-frame lowest sole height: robust to the few frames where a
-  // sole dips below the rest, and a walk always has a foot down, so every frame's lowest foot must
-  // be within 5 cm of it. Root scaling by the leg-length ratio is what keeps this.
+  // sole dips below the rest. Root scaling by the leg-length ratio is what keeps the body's lowest
+  // sole where the source's is.
+  //
+  // The source's own floor is not level. Measured (source FK, metres): a planted toe stays at one
+  // height while planted, but that height climbs from step to step with the walk's forward
+  // position z: 1.2-1.9 cm at z = -1.93, 2.4-2.9 at -1.28, 3.3-4.5 at -0.59, 5.0-5.6 at 0.10,
+  // 5.5-6.2 at 0.81, 6.7-7.4 at 1.49, i.e. the capture floor rises ~1.6 cm per metre walked
+  // (~0.9 degrees). Against the 5th-percentile floors (source 2.4 cm, body 3.1 cm) the source's
+  // lowest sole ends the take 5.0-5.7 cm up (frames 336-342 as the left foot starts a step, and
+  // frame 289 at 5.0 cm), the body's 5.2 cm (8.3 cm above y = 0): the body follows the source,
+  // whose lowest sole is within -0.4..+1.4 cm of the body's on every frame, and the root height
+  // ratio body pelvis / source hips is the leg-length ratio 0.936 on every frame. So:
+  //  1. every frame: the body's lowest sole is within 5 cm of the source's lowest sole;
+  //  2. every frame where the source's lowest sole is within 5 cm of the source's floor (all but
+  //     the 8 above): the body's lowest sole is within 5 cm of the body's floor. The others are
+  //     counted, listed and bounded, not skipped.
   const body::BodyModel body = body::BodyModel::default_body();
-  const Motion m = retarget(load_source("02_01.bvh"), body);
+  const SourceSkeleton source = load_source("02_01.bvh");
+  const Motion m = retarget(source, body);
+  ASSERT_EQ(m.frames(), source.frames);
   const Posed posed = pose_all(m, body);
+  const auto map = map_joints(source, detect_flavour(source));
+  using body::Joint;
+  const int la = body::index(Joint::kLeftAnkle), ra = body::index(Joint::kRightAnkle);
+  const int lf = body::index(Joint::kLeftFoot), rf = body::index(Joint::kRightFoot);
   // A foot's sole height: the lower of its toe joint and its ankle joint minus the ankle's rest
   // height above the toe joint (joints sit inside the foot, so the raw minimum would swing by that
-  // ~5 cm between heel strike and toe-off even with a foot planted).
+  // ~5 cm between heel strike and toe-off even with a foot planted). The same measure for the
+  // source, with the source's rest offsets (2.4 / 2.6 cm; the body's are 5.6 / 4.8 cm).
   const auto& rest = body.rest_joints();
-  const float left_ankle_above = rest[7].y() - rest[10].y(), right_ankle_above = rest[8].y() - rest[11].y();
-  std::vector<float> lowest(m.frames());
-  for (int f = 0; f < m.frames(); ++f) {
+  const double body_left_above = rest[la].y() - rest[lf].y(), body_right_above = rest[ra].y() - rest[rf].y();
+  std::vector<Vec3d> source_rest(source.joints());
+  source.rest_positions(source_rest);
+  const double source_left_above = source_rest[map[la]].y() - source_rest[map[lf]].y();
+  const double source_right_above = source_rest[map[ra]].y() - source_rest[map[rf]].y();
+  const int n = m.frames();
+  std::vector<double> body_sole(n), source_sole(n);
+  std::vector<Mat3d> G(source.joints());
+  std::vector<Vec3d> P(source.joints());
+  for (int f = 0; f < n; ++f) {
     const Vec3f* J = posed.joints.data() + f * body::kNumJoints;
-    lowest[f] = std::min({J[7].y() - left_ankle_above, J[8].y() - right_ankle_above, J[10].y(), J[11].y()});
+    body_sole[f] = std::min({J[la].y() - body_left_above, J[ra].y() - body_right_above, double(J[lf].y()),
+                             double(J[rf].y())});
+    source.world_pose(f, G, P);
+    source_sole[f] = std::min({P[map[la]].y() - source_left_above, P[map[ra]].y() - source_right_above,
+                               P[map[lf]].y(), P[map[rf]].y()});
   }
-  std::vector<float> sorted = lowest;
-  std::sort(sorted.begin(), sorted.end());
-  const float floor = sorted[sorted.size() / 20];
-  float worst = 0;
-  // "During the walk": the take's last 18 frames (0.15 s) are the subject stopping, with the sole
-  // rising steadily to 8 cm above the floor in the source as well; they are not gait.
-  const int walk_frames = m.frames() - 18;
-  for (int f = 0; f < walk_frames; ++f) worst = std::max(worst, std::abs(lowest[f] - floor));
-  EXPECT_LT(worst, 0.05f);
+  auto floor_of = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v[v.size() / 20];
+  };
+  const double body_floor = floor_of(body_sole), source_floor = floor_of(source_sole);
+  // 1. The body's lowest sole follows the source's, every frame.
+  double worst_vs_source = 0;
+  int worst_vs_source_frame = -1;
+  for (int f = 0; f < n; ++f) {
+    const double d = std::abs(body_sole[f] - source_sole[f]);
+    if (d > worst_vs_source) worst_vs_source = d, worst_vs_source_frame = f;
+  }
+  EXPECT_LT(worst_vs_source, 0.05) << "frame " << worst_vs_source_frame;
+  // 2. On the floor wherever the source is.
+  double worst = 0;
+  int worst_frame = -1, off_floor = 0;
+  std::string off_floor_frames;
+  for (int f = 0; f < n; ++f) {
+    if (std::abs(source_sole[f] - source_floor) >= 0.05) {
+      ++off_floor;
+      off_floor_frames += ' ';
+      off_floor_frames += std::to_string(f);
+      continue;
+    }
+    const double d = std::abs(body_sole[f] - body_floor);
+    if (d > worst) worst = d, worst_frame = f;
+  }
+  EXPECT_LT(worst, 0.05) << "frame " << worst_frame;
+  EXPECT_LE(off_floor, 10) << "frames where the source's lowest sole is 5 cm or more off its floor:" << off_floor_frames;
   // And the floor is where a standing body's feet are: near y = 0 in the source's world.
-  EXPECT_LT(std::abs(floor), 0.10f);
+  EXPECT_LT(std::abs(body_floor), 0.10);
 }
 
 TEST(Retarget, RootScaledByLegLengthRatio) {
