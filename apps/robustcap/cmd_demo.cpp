@@ -297,7 +297,8 @@ const CommandRegistration registration("demo", 5, [](CLI::App& app) -> RunFuncti
       "(occlusions, then the person lost), run the estimator with vision (fusion) and without (IMU only),\n"
       "print the metrics of both against the truth (MPJPE / PA-MPJPE on the 24 joints, SIP and angular\n"
       "error, joint position and root translation error, jitter) and how many frames ran in each confidence\n"
-      "regime, and write result.npz, result_imu_only.npz, result.bvh, sensors.npz, report.html and plots/.");
+      "regime, and write result.npz, result_imu_only.npz, result.bvh, sensors.npz, metrics.json,\n"
+      "report.html and plots/ (the report's plots as SVG) to the output directory, and say where.");
   app.add_option("-o,--output", args->output, "Output directory (created if missing)")->capture_default_str();
   app.add_option("--clip", args->clip,
                  "Motion clip (.bvh, .amc or AMASS .npz), relative to the data directory unless absolute; resampled "
