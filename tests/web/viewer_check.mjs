@@ -1,0 +1,122 @@
+// Opens the live viewer of a running `robustcap serve` in headless Chromium and checks it works:
+//   node tests/web/viewer_check.mjs http://127.0.0.1:PORT/ OUT_DIR [CHROMIUM]
+// Prints "viewer connected" on stdout once its WebSocket is open (the caller then starts streaming),
+// waits for poses, takes two canvas snapshots and screenshots (OUT_DIR/viewer_1.png, viewer_2.png)
+// some frames apart and fails (exit 1) when: a console or page error occurs, a request leaves the
+// server's origin, the WebGL canvas is blank, the two snapshots are (nearly) the same picture (the
+// body did not move), or the HUD's counters never showed the server's packets. playwright-core comes
+// from web/node_modules (npm ci in web/).
+import { createRequire } from 'node:module';
+import { mkdtempSync, rmSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { join, dirname } from 'node:path';
+import { fileURLToPath } from 'node:url';
+
+const here = dirname(fileURLToPath(import.meta.url));
+const require = createRequire(join(here, '..', '..', 'web', 'package.json'));
+const { chromium } = require('playwright-core');
+
+const [url, outDir, executable = '/usr/bin/chromium'] = process.argv.slice(2);
+if (!url || !outDir) {
+  console.error('usage: node viewer_check.mjs http://HOST:PORT/ OUT_DIR [CHROMIUM]');
+  process.exit(2);
+}
+const origin = new URL(url).origin;
+const firstFrames = Number(process.env.VIEWER_FIRST_FRAMES || 10);  // poses before the first snapshot
+const gapFrames = Number(process.env.VIEWER_GAP_FRAMES || 30);      // poses between the two snapshots
+
+// Samples the WebGL canvas through a 2D copy (preserveDrawingBuffer keeps the last frame readable).
+function snapshot() {
+  const c = document.querySelector('#view canvas');
+  if (!c) return { found: false };
+  const copy = document.createElement('canvas');
+  copy.width = c.width;
+  copy.height = c.height;
+  const ctx = copy.getContext('2d');
+  ctx.drawImage(c, 0, 0);
+  const pixels = ctx.getImageData(0, 0, c.width, c.height).data;
+  const samples = [];
+  const colours = new Set();
+  for (let i = 0; i < pixels.length; i += 4 * 7) {
+    const rgb = (pixels[i] << 16) | (pixels[i + 1] << 8) | pixels[i + 2];
+    samples.push(rgb);
+    colours.add(rgb);
+  }
+  return { found: true, webgl: !!(c.getContext('webgl2') || c.getContext('webgl')), width: c.width, height: c.height,
+           colours: colours.size, samples, frames: window.robustcapFrames };
+}
+
+const userDataDir = mkdtempSync(join(tmpdir(), 'robustcap-viewer-'));
+const problems = [];
+const summary = {};
+let context;
+try {
+  context = await chromium.launchPersistentContext(userDataDir, {
+    executablePath: executable,
+    headless: true,
+    viewport: { width: 1280, height: 800 },
+    args: ['--headless', '--no-sandbox', '--disable-gpu', '--use-angle=swiftshader', '--enable-unsafe-swiftshader',
+           '--disable-quic', '--no-first-run', '--disable-background-networking', '--disable-component-update',
+           '--disable-sync'],
+  });
+  const page = await context.newPage();
+  page.on('console', msg => { if (msg.type() === 'error') problems.push('console error: ' + msg.text()); });
+  page.on('pageerror', err => problems.push('page error: ' + err.message));
+  // Everything comes from the server: any other origin is a failure.
+  await page.route('**/*', route => {
+    const u = route.request().url();
+    if (u.startsWith(origin + '/') || u.startsWith('data:') || u.startsWith('blob:')) return route.continue();
+    problems.push('request outside the server: ' + u);
+    return route.abort();
+  });
+  await page.goto(url);
+  await page.waitForFunction(() => window.robustcapViewerReady === true && window.robustcapConnected === true, null,
+                             { timeout: 20000 });
+  console.log('viewer connected');
+  await page.waitForFunction(n => window.robustcapFrames >= n, firstFrames, { timeout: 30000 });
+  const a = await page.evaluate(snapshot);
+  await page.screenshot({ path: join(outDir, 'viewer_1.png') });
+  await page.waitForFunction(n => window.robustcapFrames >= n, a.frames + gapFrames, { timeout: 30000 });
+  // Two animation frames so the canvas shows the latest pose.
+  await page.evaluate(() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r))));
+  const b = await page.evaluate(snapshot);
+  await page.screenshot({ path: join(outDir, 'viewer_2.png') });
+  // The HUD's server counters come from /stats every 500 ms: wait for one refresh after the poses.
+  await page.waitForFunction(() => window.robustcapStats && window.robustcapStats.poses > 0 &&
+                                   Number(document.getElementById('n-received').textContent) > 0, null, { timeout: 5000 });
+  const hud = await page.evaluate(() => ({
+    status: document.getElementById('status-text').textContent,
+    subject: document.getElementById('subject').textContent,
+    frame: Number(document.getElementById('frame').textContent),
+    confidence: Number(document.getElementById('conf').textContent),
+    received: Number(document.getElementById('n-received').textContent),
+    poses: Number(document.getElementById('n-poses').textContent),
+    subjects: document.querySelectorAll('#subjects tr').length,
+    root: window.robustcapRoot,
+  }));
+  let changed = 0;
+  for (let i = 0; i < Math.min(a.samples.length, b.samples.length); ++i) if (a.samples[i] !== b.samples[i]) ++changed;
+  Object.assign(summary, { width: a.width, height: a.height, webgl: a.webgl, colours: [a.colours, b.colours],
+                           frames: [a.frames, b.frames], changed_samples: changed, total_samples: a.samples.length, hud });
+  if (!a.found || !b.found) problems.push('no WebGL canvas in #view');
+  else {
+    if (!a.webgl) problems.push('canvas has no WebGL context');
+    if (a.colours < 8 || b.colours < 8) problems.push(`canvas looks blank: ${a.colours}, ${b.colours} distinct colours`);
+    // A moving body (and the camera following it) changes well over 0.2 % of the picture.
+    if (changed < 0.002 * a.samples.length) problems.push(`the picture did not change: ${changed} of ${a.samples.length} samples`);
+  }
+  if (hud.status !== 'connected') problems.push('HUD status: ' + hud.status);
+  if (!(hud.received > 0 && hud.poses > 0)) problems.push(`HUD counters: ${hud.received} packets, ${hud.poses} poses`);
+  if (!Number.isFinite(hud.confidence)) problems.push('HUD confidence: ' + hud.confidence);
+} catch (e) {
+  problems.push('exception: ' + e.message);
+} finally {
+  if (context) await context.close();
+  rmSync(userDataDir, { recursive: true, force: true });
+}
+console.log(JSON.stringify(summary));
+if (problems.length) {
+  for (const p of problems) console.error(p);
+  process.exit(1);
+}
+console.log('viewer ok');
