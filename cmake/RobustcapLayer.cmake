@@ -55,8 +55,9 @@ function(robustcap_add_test_suite layer)
     ROBUSTCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     ROBUSTCAP_BINARY_DIR="${PROJECT_BINARY_DIR}"
     ROBUSTCAP_CLI="$<TARGET_FILE:robustcap>")
-  # Only the CLI suite needs the binary built; a half-written command must not block other suites.
-  if(layer STREQUAL "cli")
+  # Only the suites that run the CLI need the binary built; a half-written command must not block
+  # the other suites.
+  if(layer STREQUAL "cli" OR layer STREQUAL "train")
     add_dependencies(${target} robustcap)
   endif()
   gtest_discover_tests(${target}

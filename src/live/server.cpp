@@ -1,7 +1,6 @@
 #include "robustcap/live/server.h"
 
 #include <arpa/inet.h>
-#include <dlfcn.h>
 #include <pthread.h>
 #include <netdb.h>
 #include <netinet/in.h>
@@ -90,21 +89,6 @@ struct Appender {
 
 }  // namespace
 
-}  // namespace robustcap::live
-
-// Debian's civetweb starts its threads with a 100 KB stack (USE_STACK_SIZE). glibc carves the static
-// TLS of every loaded library out of each thread's stack, and the robustcap binary loads libtorch,
-// OpenBLAS and glog (about 100 KB of TLS together), so pthread_create fails ("Cannot create first
-// worker thread"). Interposing this one call lifts any requested stack below 1 MiB to 1 MiB for the
-// whole process; larger requests pass through unchanged.
-extern "C" int pthread_attr_setstacksize(pthread_attr_t* attr, size_t stack_size) noexcept {
-  using Real = int (*)(pthread_attr_t*, size_t);
-  static const Real real = reinterpret_cast<Real>(::dlsym(RTLD_NEXT, "pthread_attr_setstacksize"));
-  constexpr size_t kMinimumStack = 1u << 20;
-  return real ? real(attr, stack_size < kMinimumStack ? kMinimumStack : stack_size) : EINVAL;
-}
-
-namespace robustcap::live {
 
 std::size_t format_pose_json(const PoseFrame& f, std::span<char> out) noexcept {
   Appender a{out};

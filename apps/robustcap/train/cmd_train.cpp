@@ -13,7 +13,7 @@
 #include <string>
 #include <vector>
 
-#include "command_registry.h"
+#include "../command_registry.h"
 #include "robustcap/base/error.h"
 #include "robustcap/io/safetensors.h"
 #include "robustcap/train/recipe.h"
@@ -30,6 +30,7 @@ struct TrainArgs {
   std::string config = "small";
   std::vector<std::string> nets;
   std::vector<std::string> widths;
+  std::vector<std::string> learning_rates;
   std::vector<std::string> holdout;
   int epochs = 0;
   int threads = 2;
@@ -88,28 +89,40 @@ std::vector<std::string> default_holdout(const std::vector<train::TrainingClip>&
   return out;
 }
 
+// NET=VALUE items (--width rnn4=128, --lr rnn4=1e-3); a width must be a whole number >= 1, a learning
+// rate a positive number.
+std::map<train::Net, double> parse_per_net(const std::vector<std::string>& values, const char* option,
+                                           const char* example, double minimum_integer) {
+  std::map<train::Net, double> out;
+  for (const auto& item : split_commas(values)) {
+    const auto eq = item.find('=');
+    if (eq == std::string::npos)
+      throw Error(ErrorKind::kUsage, std::string(option) + ": expected NET=VALUE (e.g. " + example + "), got '" + item + "'");
+    const train::Net net = train::parse_net(item.substr(0, eq));
+    double value = 0;
+    try {
+      std::size_t used = 0;
+      value = std::stod(item.substr(eq + 1), &used);
+      if (used != item.size() - eq - 1) value = 0;
+    } catch (const std::exception&) {
+      value = 0;
+    }
+    const bool whole = minimum_integer > 0;
+    if (!(value > 0) || !std::isfinite(value) || (whole && (value < minimum_integer || value != std::floor(value))))
+      throw Error(ErrorKind::kUsage, std::string(option) + " " + item + ": expected a positive " +
+                                         (whole ? "integer" : "number"));
+    out[net] = value;
+  }
+  return out;
+}
+
 int run_train(const TrainArgs& args) {
   const train::Config config = train::parse_config(args.config);
   std::vector<train::Net> nets;
   for (const auto& name : split_commas(args.nets)) nets.push_back(train::parse_net(name));
   if (nets.empty()) nets.assign(train::kAllNets.begin(), train::kAllNets.end());
-  std::map<train::Net, int> widths;
-  for (const auto& item : split_commas(args.widths)) {
-    const auto eq = item.find('=');
-    if (eq == std::string::npos)
-      throw Error(ErrorKind::kUsage, "--width: expected NET=WIDTH (e.g. rnn4=128), got '" + item + "'");
-    const train::Net net = train::parse_net(item.substr(0, eq));
-    int width = 0;
-    try {
-      std::size_t used = 0;
-      width = std::stoi(item.substr(eq + 1), &used);
-      if (used != item.size() - eq - 1) width = 0;
-    } catch (const std::exception&) {
-      width = 0;
-    }
-    if (width <= 0) throw Error(ErrorKind::kUsage, "--width " + item + ": expected a positive integer width");
-    widths[net] = width;
-  }
+  const std::map<train::Net, double> widths = parse_per_net(args.widths, "--width", "rnn4=128", 1.0);
+  const std::map<train::Net, double> learning_rates = parse_per_net(args.learning_rates, "--lr", "rnn4=1e-3", 0.0);
   if (args.output.empty()) throw Error(ErrorKind::kUsage, "train: expected -o MODEL.safetensors");
 
   train::TrainOptions options;
@@ -138,7 +151,9 @@ int run_train(const TrainArgs& args) {
   bool all_finished = true;
   for (train::Net net : nets) {
     train::NetRecipe recipe = train::make_recipe(net, config);
-    if (auto it = widths.find(net); it != widths.end()) recipe.hidden_size = it->second;
+    if (auto it = widths.find(net); it != widths.end()) recipe.hidden_size = static_cast<int>(it->second);
+    if (auto it = learning_rates.find(net); it != learning_rates.end())
+      recipe.learning_rate = static_cast<float>(it->second);
     const auto result = train::train_network(recipe, data, options, [&](const train::EpochReport& r) {
       if (!args.quiet) print_progress(r, recipe);
     });
@@ -162,7 +177,7 @@ int run_train(const TrainArgs& args) {
                                                  {"seed", std::to_string(args.seed)}};
   for (train::Net net : train::kAllNets) {
     train::NetRecipe recipe = train::make_recipe(net, config);
-    if (auto it = widths.find(net); it != widths.end()) recipe.hidden_size = it->second;
+    if (auto it = widths.find(net); it != widths.end()) recipe.hidden_size = static_cast<int>(it->second);
     const fs::path best = options.work_dir / std::string(train::net_prefix(net)) / "best.pt";
     if (!fs::exists(best)) {
       missing.emplace_back(train::net_prefix(net));
@@ -199,6 +214,9 @@ CommandRegistration registration("train", 80, [](CLI::App& app) -> RunFunction {
       ->capture_default_str();
   app.add_option("--nets", args->nets, "networks to train, comma-separated (default all: rnn2,rnn3,rnn4,rnn6,rnn7,rnn8)");
   app.add_option("--width", args->widths, "override a network's width, NET=WIDTH (e.g. --width rnn4=128); repeatable");
+  app.add_option("--lr", args->learning_rates,
+                 "override a network's Adam learning rate, NET=RATE (e.g. --lr rnn4=1e-3; spec §7.2 gives 1e-3, rnn4 "
+                 "1e-4); repeatable");
   app.add_option("--epochs", args->epochs, "epochs for every selected network (default: the configuration's)");
   app.add_option("--holdout", args->holdout,
                  "sequences held out for validation (file stems, comma-separated; default every 10th sequence)");
