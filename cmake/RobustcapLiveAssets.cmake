@@ -1,12 +1,23 @@
-# Embeds the live viewer page (web/live/viewer.html) into robustcap_live with cmake/EmbedFile.cmake;
-# three.js comes from the eval layer's embedded copy (RobustcapWebAssets.cmake).
-set(viewer_html ${PROJECT_SOURCE_DIR}/web/live/viewer.html)
-set(viewer_cpp ${PROJECT_BINARY_DIR}/generated/live_viewer_html.cpp)
-add_custom_command(
-  OUTPUT ${viewer_cpp}
-  COMMAND ${CMAKE_COMMAND} -DINPUT=${viewer_html} -DOUTPUT=${viewer_cpp} -DSYMBOL=kViewerHtml
-          -DNAMESPACE=robustcap::live::assets -P ${PROJECT_SOURCE_DIR}/cmake/EmbedFile.cmake
-  DEPENDS ${viewer_html} ${PROJECT_SOURCE_DIR}/cmake/EmbedFile.cmake
-  COMMENT "Embedding the live viewer page"
-  VERBATIM)
-target_sources(robustcap_live PRIVATE ${viewer_cpp})
+# Embeds the live pages (web/live/viewer.html, web/live/capture.html) into robustcap_live with
+# cmake/EmbedFile.cmake; three.js comes from the eval layer's embedded copy (RobustcapWebAssets.cmake).
+# MediaPipe Pose (about 50 MB of wasm and models) is not embedded: `robustcap serve` serves it from
+# ROBUSTCAP_MEDIAPIPE_POSE_DIR (npm installs it into web/node_modules, see scripts/setup.sh), or from
+# the directory in the environment variable of the same name at run time.
+set(ROBUSTCAP_MEDIAPIPE_POSE_DIR ${PROJECT_SOURCE_DIR}/web/node_modules/@mediapipe/pose
+    CACHE PATH "@mediapipe/pose files served by robustcap serve under /mediapipe/pose/")
+foreach(page viewer capture)
+  string(SUBSTRING ${page} 0 1 first)
+  string(TOUPPER ${first} first)
+  string(SUBSTRING ${page} 1 -1 rest)
+  set(html ${PROJECT_SOURCE_DIR}/web/live/${page}.html)
+  set(cpp ${PROJECT_BINARY_DIR}/generated/live_${page}_html.cpp)
+  add_custom_command(
+    OUTPUT ${cpp}
+    COMMAND ${CMAKE_COMMAND} -DINPUT=${html} -DOUTPUT=${cpp} -DSYMBOL=k${first}${rest}Html
+            -DNAMESPACE=robustcap::live::assets -P ${PROJECT_SOURCE_DIR}/cmake/EmbedFile.cmake
+    DEPENDS ${html} ${PROJECT_SOURCE_DIR}/cmake/EmbedFile.cmake
+    COMMENT "Embedding the live ${page} page"
+    VERBATIM)
+  target_sources(robustcap_live PRIVATE ${cpp})
+endforeach()
+target_compile_definitions(robustcap_live PRIVATE ROBUSTCAP_MEDIAPIPE_POSE_DIR="${ROBUSTCAP_MEDIAPIPE_POSE_DIR}")

@@ -1,7 +1,9 @@
 #pragma once
-// The browser assets `robustcap serve` carries (embedded at build time by cmake/EmbedFile.cmake):
-// the viewer page, three.js (the eval layer's embedded copy, shared) and /body.json.
+// The browser assets `robustcap serve` carries: the viewer and capture pages and three.js (embedded
+// at build time by cmake/EmbedFile.cmake; three.js is the eval layer's copy, shared), /body.json, and
+// MediaPipe Pose under /mediapipe/pose/ (read from disk on first request, see mediapipe_pose_dir).
 #include <cstddef>
+#include <filesystem>
 #include <string_view>
 
 #include "robustcap/body/body_model.h"
@@ -13,7 +15,13 @@ struct WebAsset {
   const unsigned char* data;
   std::size_t size;
 };
-// The asset served at `uri`, or nullptr. /body.json is built once per process from `body`.
+// The asset served at `uri`, or nullptr. /body.json is built once per process from `body`; a
+// MediaPipe file is read once and then kept (never on the per-frame path: browsers fetch them when
+// the capture page loads). Thread-safe.
 const WebAsset* find_web_asset(std::string_view uri, const body::BodyModel& body);
+
+// Where the @mediapipe/pose files are read from: $ROBUSTCAP_MEDIAPIPE_POSE_DIR when set, else the
+// directory configured at build time (web/node_modules/@mediapipe/pose of the source tree).
+std::filesystem::path mediapipe_pose_dir();
 
 }  // namespace robustcap::live

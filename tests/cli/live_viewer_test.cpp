@@ -18,6 +18,8 @@
 #include <thread>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 namespace fs = std::filesystem;
 
 namespace robustcap {
@@ -122,6 +124,44 @@ TEST_F(LiveViewer, ConnectsReceivesPosesAndDrawsAMovingBody) {
     EXPECT_GT(fs::file_size(shots / f), 10000u) << f;
   }
   std::printf("%s", node_out.c_str());
+}
+
+TEST_F(LiveViewer, CapturePageSendsMediaPipeKeypointsFromAVideoFile) {
+  if (!have_browser() || !fs::exists(kSource / "web" / "node_modules" / "@mediapipe" / "pose" / "pose.js"))
+    GTEST_SKIP() << "needs node, /usr/bin/chromium and web/node_modules with @mediapipe/pose (scripts/setup.sh)";
+  const std::string line = start_server({"--weights", kWeights.string(), "--udp-port", "-1", "--http-port", "0",
+                                         "--unity-port", "-1", "-q"});
+  ASSERT_FALSE(line.empty()) << slurp(dir_ / "serve.err");
+  const int http_port = port_after(line, "http://127.0.0.1:");
+  ASSERT_GT(http_port, 0) << line;
+  const fs::path shots = fs::path(ROBUSTCAP_CLI).parent_path() / "live-capture";
+  fs::create_directories(shots);
+  const std::string check = "node " + (kSource / "tests" / "web" / "capture_check.mjs").string() + " http://127.0.0.1:" +
+                            std::to_string(http_port) + "/capture " + (kData / "live" / "capture_figure.webm").string() +
+                            " " + shots.string() + " 2>&1";
+  FILE* node = ::popen(check.c_str(), "r");
+  ASSERT_NE(node, nullptr);
+  std::string out;
+  char buf[4096];
+  while (std::fgets(buf, sizeof buf, node)) out += buf;
+  const int status = ::pclose(node);
+  ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << out << slurp(dir_ / "serve.err");
+  const auto brace = out.find('{');
+  ASSERT_NE(brace, std::string::npos) << out;
+  const nlohmann::json r = nlohmann::json::parse(out.substr(brace, out.find('\n', brace) - brace));
+  // 2 s of video at 10 processed frames per second; every frame becomes one packet.
+  EXPECT_GE(r["frames"].get<int>(), 19) << out;
+  EXPECT_EQ(r["sent"].get<int>(), r["frames"].get<int>()) << out;
+  // The server parsed and accepted every one (JSON, "space":"normalized" with K and image_size).
+  EXPECT_EQ(r["stats"]["received"].get<int>(), r["sent"].get<int>()) << out;
+  EXPECT_EQ(r["stats"]["accepted"].get<int>(), r["sent"].get<int>()) << out;
+  EXPECT_EQ(r["stats"]["dropped"]["malformed"].get<int>() + r["stats"]["dropped"]["invalid"].get<int>(), 0) << out;
+  // The figure in the fixture is drawn to be detectable: MediaPipe finds it with visible landmarks.
+  EXPECT_GT(r["detected"].get<int>(), 0) << out;
+  EXPECT_GT(r["visibility"].get<double>(), 0.3) << out;
+  // Every MediaPipe file came from the server (capture_check fails on any other origin).
+  EXPECT_FALSE(r["mediapipe_files"].empty()) << out;
+  std::printf("%s", out.c_str());
 }
 
 }  // namespace
