@@ -15,13 +15,15 @@ packages=(
   python3 python3-numpy python3-torch
   libcivetweb-dev ffmpeg chromium
   assimp-utils
-  nodejs npm
+  nodejs
 )
 
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
+# Debian's nodejs needs its npm package; a NodeSource nodejs already ships npm (and conflicts with it).
+command -v npm > /dev/null 2>&1 || missing+=(npm)
 if ((${#missing[@]})); then
   echo "setup: installing ${missing[*]}"
   sudo=""
