@@ -72,6 +72,14 @@ const CommandRegistration registration("serve", 60, [](CLI::App& app) -> RunFunc
   app.add_option("--calibration", args->calibration,
                  "Calibration file from `robustcap calibrate` (needed for inertial IMU packets; sets gravity)")
       ->check(CLI::ExistingFile);
+  app.add_option("--calibration-out", args->server.calibration_output,
+                 "Save a calibration finished in the viewer (POST /calibration) to FILE");
+  app.add_option("--calibration-countdown-s", args->server.calibration_flow.countdown_s,
+                 "Viewer calibration: seconds between a step's prompt and its hold")
+      ->capture_default_str();
+  app.add_option("--calibration-hold-s", args->server.calibration_flow.hold_s,
+                 "Viewer calibration: seconds of still readings per hold")
+      ->capture_default_str();
   app.add_option("--bind", args->server.bind_address, "Address every socket binds (loopback unless you expose it)")
       ->capture_default_str();
   app.add_option("--udp-port", args->server.udp_port, "UDP port for sensor packets (0: any free port, -1: off)")

@@ -89,6 +89,9 @@ void CalibrationFlow::begin_countdown(std::int64_t now_ns) {
 }
 
 FlowEvent CalibrationFlow::advance(std::int64_t now_ns) {
+  // Transitions happen at their scheduled time, not when advance() notices them, so a caller that
+  // polls late (the server advances on packets and GETs) keeps every countdown and hold on schedule.
+  const std::int64_t due_ns = phase_end_ns_;
   if (pending_ == Pending::kStarted) {
     pending_ = Pending::kNone;
     return FlowEvent::kStepStarted;
@@ -101,13 +104,13 @@ FlowEvent CalibrationFlow::advance(std::int64_t now_ns) {
     }
     step_ = static_cast<CalibrationStep>(static_cast<int>(step_) + 1);
     attempt_ = 1;
-    begin_countdown(now_ns);
+    begin_countdown(due_ns);
     return FlowEvent::kStepStarted;
   }
   if (phase_ == FlowPhase::kCountdown) {
     if (now_ns >= phase_end_ns_) {
       phase_ = FlowPhase::kHolding;
-      phase_end_ns_ = now_ns + to_ns(options_.hold_s);
+      phase_end_ns_ = due_ns + to_ns(options_.hold_s);
       hold_.clear();
       return FlowEvent::kHoldStarted;
     }
@@ -125,7 +128,7 @@ FlowEvent CalibrationFlow::advance(std::int64_t now_ns) {
     }
     if (attempt_ < options_.tries) {
       ++attempt_;
-      begin_countdown(now_ns);
+      begin_countdown(due_ns);
       return FlowEvent::kStepRetry;
     }
     phase_ = FlowPhase::kFailed;

@@ -10,6 +10,7 @@
 
 #include <civetweb.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -130,6 +131,7 @@ void ServerOptions::validate() const {
                                          std::to_string(port));
   if (max_packet_bytes < 64 || max_packet_bytes > 1 << 20)
     throw Error(ErrorKind::kValue, "ServerOptions.max_packet_bytes: expected 64..1048576, got " + std::to_string(max_packet_bytes));
+  calibration_flow.validate();
   if (!(stats_log_interval_s >= 0) || !std::isfinite(stats_log_interval_s))
     throw Error(ErrorKind::kValue, "ServerOptions.stats_log_interval_s: expected >= 0");
   if (!vmc_target.empty()) {
@@ -161,6 +163,8 @@ struct Server::Impl {
   bool unity_origin_set = false;
   Vec3f unity_origin = Vec3f::Zero();
   char last_error[200] = {};
+  std::optional<CalibrationFlow> calibration_flow;  // under process_mutex
+  std::string calibration_error;                    // a finished calibration that could not be saved
 
   int udp_fd = -1, vmc_fd = -1, unity_fd = -1;
   int udp_bound = -1, http_bound = -1, unity_bound = -1;
@@ -196,6 +200,11 @@ struct Server::Impl {
       return st;
     }
     if (recording) recording->write_input(bytes);
+    if (calibration_flow && packet.type == PacketType::kImu && packet.imu.kind == ImuFrameKind::kInertial &&
+        packet.subject == 0) {
+      advance_calibration();
+      calibration_flow->feed(packet.imu.raw);
+    }
     HandleResult result;
     st = engine.handle(packet, pose, result);
     if (!st) {
@@ -206,6 +215,27 @@ struct Server::Impl {
     counters.accepted.fetch_add(1, std::memory_order_relaxed);
     if (result == HandleResult::kPose) publish(pose);
     return {};
+  }
+
+  static std::int64_t steady_ns() noexcept {
+    return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch()).count();
+  }
+
+  // Runs the flow's due transitions (under process_mutex); a finished calibration is installed.
+  void advance_calibration() noexcept {
+    if (!calibration_flow) return;
+    try {
+      const std::int64_t now = steady_ns();
+      for (FlowEvent e = calibration_flow->advance(now); e != FlowEvent::kNone; e = calibration_flow->advance(now)) {
+        if (e != FlowEvent::kFinished) continue;
+        // Once per calibration, not per frame: rebuilding the engine allocates its subjects.
+        engine = LiveEngine(weights, body, calibration_flow->result(), engine.options());
+        if (!options.calibration_output.empty()) save_calibration(options.calibration_output, *calibration_flow->result());
+        if (!options.quiet) std::fprintf(stderr, "serve: calibration installed\n");
+      }
+    } catch (const std::exception& e) {
+      calibration_error = e.what();
+    }
   }
 
   void publish(const PoseFrame& f) noexcept {
@@ -305,6 +335,64 @@ struct Server::Impl {
     mg_write(c, body.data(), body.size());
     return 200;
   }
+  static void send_json(mg_connection* c, int code, const nlohmann::json& j) {
+    const std::string text = j.dump();
+    mg_printf(c, "HTTP/1.1 %d %s\r\nContent-Type: application/json\r\nCache-Control: no-store\r\nContent-Length: %zu\r\n\r\n",
+              code, code == 200 ? "OK" : code == 409 ? "Conflict" : "Bad Request", text.size());
+    mg_write(c, text.data(), text.size());
+  }
+  static int on_calibration(mg_connection* c, void* self) {
+    Impl* s = static_cast<Impl*>(self);
+    const mg_request_info* info = mg_get_request_info(c);
+    const std::string method = info->request_method ? info->request_method : "";
+    if (method == "POST") {
+      std::string body(std::min<long long>(std::max<long long>(info->content_length, 0), 4096), '\0');
+      if (!body.empty()) body.resize(static_cast<std::size_t>(std::max(0, mg_read(c, body.data(), body.size()))));
+      std::optional<HoldPose> pose;
+      if (!body.empty()) {
+        const nlohmann::json request = nlohmann::json::parse(body, nullptr, false);
+        HoldPose p;
+        if (!request.is_object() || (request.contains("pose") && (!request["pose"].is_string() ||
+                                                                 !parse_hold_pose(request["pose"].get<std::string>(), p)))) {
+          send_json(c, 400, {{"error", "POST /calibration: expected {\"pose\": \"tpose\" or \"npose\"}, got " + body}});
+          return 400;
+        }
+        if (request.contains("pose")) pose = p;
+      }
+      try {
+        s->start_calibration(pose);
+      } catch (const Error& e) {
+        send_json(c, e.kind() == ErrorKind::kUsage ? 409 : 400, {{"error", e.what()}});
+        return e.kind() == ErrorKind::kUsage ? 409 : 400;
+      }
+    } else if (method != "GET") {
+      send_json(c, 400, {{"error", "/calibration: expected GET or POST, got " + method}});
+      return 400;
+    }
+    send_json(c, 200, s->calibration_state());
+    return 200;
+  }
+  void start_calibration(std::optional<HoldPose> pose) {
+    if (recording)
+      throw Error(ErrorKind::kUsage, "calibration: refused while recording (the recording keeps the calibration it started "
+                                     "with); calibrate first, then start serve with --record");
+    CalibrationFlowOptions o = options.calibration_flow;
+    if (pose) o.calibration.pose = *pose;
+    std::lock_guard lock(process_mutex);
+    calibration_flow.emplace(o);
+    calibration_error.clear();
+    calibration_flow->start(steady_ns());
+    advance_calibration();
+  }
+  nlohmann::json calibration_state() {
+    std::lock_guard lock(process_mutex);
+    advance_calibration();  // the clock moves on even when no packet arrives
+    nlohmann::json j = calibration_flow ? calibration_flow->state_json(steady_ns()) : nlohmann::json{{"phase", "idle"}};
+    j["installed"] = engine.calibration().has_value();
+    if (!calibration_error.empty()) j["error"] = calibration_error;
+    return j;
+  }
+
   static int on_asset(mg_connection* c, void* self) {
     const mg_request_info* info = mg_get_request_info(c);
     const WebAsset* asset = find_web_asset(info->local_uri ? info->local_uri : "/", static_cast<Impl*>(self)->body);
@@ -416,6 +504,7 @@ void Server::start() {
     if (!s.http) throw Error(ErrorKind::kIo, "--http-port: cannot listen on " + ports + ": " + error_text);
     s.http_bound = port;
     mg_set_request_handler(s.http, "/stats", &Impl::on_stats, &s);
+    mg_set_request_handler(s.http, "/calibration", &Impl::on_calibration, &s);
     mg_set_request_handler(s.http, "/", &Impl::on_asset, &s);
     mg_set_websocket_handler(s.http, "/ws/viewer", &Impl::ws_connect, &Impl::viewer_ready, &Impl::viewer_data,
                              &Impl::viewer_close, &s);
@@ -450,6 +539,8 @@ int Server::udp_port() const noexcept { return impl_->udp_bound; }
 int Server::http_port() const noexcept { return impl_->http_bound; }
 int Server::unity_port() const noexcept { return impl_->unity_bound; }
 Status Server::submit(std::span<const std::uint8_t> bytes, Transport) noexcept { return impl_->submit(bytes); }
+void Server::start_calibration(std::optional<HoldPose> pose) { impl_->start_calibration(pose); }
+nlohmann::json Server::calibration_state() { return impl_->calibration_state(); }
 const ServerCounters& Server::counters() const noexcept { return impl_->counters; }
 nlohmann::json Server::stats_json() const { return impl_->stats_json(); }
 std::string Server::stats_line() const { return impl_->stats_line(); }

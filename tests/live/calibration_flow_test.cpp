@@ -112,6 +112,23 @@ TEST(CalibrationFlow, CountdownTicksEverySecondAndReadingsOutsideHoldsAreIgnored
   EXPECT_EQ(flow.phase(), FlowPhase::kCountdown);
 }
 
+TEST(CalibrationFlow, LatePollingKeepsTheSchedule) {
+  // Nobody polls for 10 s: the countdowns and holds still happened on schedule (and held nothing).
+  CalibrationFlow flow(short_options());
+  flow.start(0);
+  std::vector<FlowEvent> events;
+  for (FlowEvent e = flow.advance(10'000'000'000); e != FlowEvent::kNone; e = flow.advance(10'000'000'000)) events.push_back(e);
+  using E = FlowEvent;
+  EXPECT_EQ(events, (std::vector<E>{E::kStepStarted, E::kHoldStarted, E::kStepRetry, E::kHoldStarted, E::kGaveUp}));
+  EXPECT_EQ(flow.phase(), FlowPhase::kFailed);
+  EXPECT_THAT(flow.message(), HasSubstr("0 readings"));
+  // A poll just after the countdown starts a hold that ends 1 s after the countdown did, not after the poll.
+  flow.start(0);
+  while (flow.advance(1'500'000'000) != FlowEvent::kHoldStarted) {
+  }
+  EXPECT_NEAR(flow.seconds_left(1'500'000'000), 0.5, 1e-6);
+}
+
 TEST(CalibrationFlow, MovingImuIsRetriedThenGivesUp) {
   std::mt19937_64 rng(5);
   const Rig rig(rng);

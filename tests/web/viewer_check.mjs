@@ -4,7 +4,9 @@
 // waits for poses, takes two canvas snapshots and screenshots (OUT_DIR/viewer_1.png, viewer_2.png)
 // some frames apart and fails (exit 1) when: a console or page error occurs, a request leaves the
 // server's origin, the WebGL canvas is blank, the two snapshots are (nearly) the same picture (the
-// body did not move), or the HUD's counters never showed the server's packets. playwright-core comes
+// body did not move), the HUD's counters never showed the server's packets, or the calibration
+// panel does not go from idle to a running countdown with IMU 0's prompt when "Calibrate" is clicked
+// (OUT_DIR/viewer_calibration.png). playwright-core comes
 // from web/node_modules (npm ci in web/).
 import { createRequire } from 'node:module';
 import { mkdtempSync, rmSync } from 'node:fs';
@@ -94,6 +96,26 @@ try {
     subjects: document.querySelectorAll('#subjects tr').length,
     root: window.robustcapRoot,
   }));
+  // The calibration panel: idle, then "Calibrate" starts the flow on the server (POST /calibration)
+  // and the panel shows step 1's prompt and its countdown.
+  const before = await page.evaluate(() => document.getElementById('calib').dataset.phase);
+  await page.click('#calib-start');
+  await page.waitForFunction(() => ['countdown', 'holding'].includes(document.getElementById('calib').dataset.phase), null,
+                             { timeout: 5000 });
+  const calibration = await page.evaluate(() => ({
+    phase: document.getElementById('calib').dataset.phase,
+    step: document.getElementById('calib-step').textContent,
+    prompt: document.getElementById('calib-prompt').textContent,
+    count: document.getElementById('calib-count').textContent,
+    button_disabled: document.getElementById('calib-start').disabled,
+  }));
+  await page.screenshot({ path: join(outDir, 'viewer_calibration.png') });
+  summary.calibration = { before, ...calibration };
+  if (before !== 'idle') problems.push('calibration panel before the click: ' + before);
+  if (!calibration.step.startsWith('step 1/3')) problems.push('calibration step: ' + calibration.step);
+  if (!calibration.prompt.includes('IMU 0')) problems.push('calibration prompt: ' + calibration.prompt);
+  if (!(calibration.count === 'hold still' || Number(calibration.count) >= 1)) problems.push('calibration countdown: ' + calibration.count);
+  if (!calibration.button_disabled) problems.push('the Calibrate button stays enabled while calibrating');
   let changed = 0;
   for (let i = 0; i < Math.min(a.samples.length, b.samples.length); ++i) if (a.samples[i] !== b.samples[i]) ++changed;
   Object.assign(summary, { width: a.width, height: a.height, webgl: a.webgl, colours: [a.colours, b.colours],

@@ -9,7 +9,13 @@
 // or one with non-finite or out-of-range values is dropped and counted; nothing a client sends or
 // does (including disconnecting) stops the server or the other clients.
 //
-// HTTP: /stats (JSON counters), /ws/viewer (WebSocket: one JSON message per pose), /ws/capture
+// Guided calibration (calibration_flow.h): POST /calibration (optional JSON body {"pose":"tpose"})
+// starts the flow on subject 0's raw inertial IMU packets; GET /calibration returns its state
+// (CalibrationFlow::state_json plus "installed"). When it finishes, the new calibration replaces the
+// engine's (every subject restarts) and is written to calibration_output if set. Refused (409)
+// while recording: a recording's header carries the one calibration its replay uses.
+//
+// HTTP: /stats (JSON counters), /calibration, /ws/viewer (WebSocket: one JSON message per pose), /ws/capture
 // (WebSocket: sensor packets in, any encoding of packets.h), / and /capture (the browser pages).
 #include <atomic>
 #include <cstdint>
@@ -20,6 +26,7 @@
 
 #include <nlohmann/json_fwd.hpp>
 
+#include "robustcap/live/calibration_flow.h"
 #include "robustcap/live/engine.h"
 
 namespace robustcap::live {
@@ -36,6 +43,10 @@ struct ServerOptions {
   int udp_receive_buffer_bytes = 4000000;  // SO_RCVBUF, as the authors' server (spec §10.5)
   double stats_log_interval_s = 10.0;    // a stats line on stderr this often; 0 = never
   bool quiet = false;                    // no log lines at all
+  // Countdown, hold and tries of a calibration started with POST /calibration (pose: the default
+  // unless the request names one).
+  CalibrationFlowOptions calibration_flow;
+  std::string calibration_output;        // where a finished calibration is saved; empty = not saved
   // Throws robustcap::Error(kValue) naming the field.
   void validate() const;
 };
@@ -77,6 +88,11 @@ class Server {
 
   // Handles one packet as if it had arrived on `transport`. Never throws.
   Status submit(std::span<const std::uint8_t> bytes, Transport transport) noexcept;
+
+  // The guided calibration (what POST / GET /calibration do). start_calibration throws
+  // robustcap::Error(kUsage) while recording and (kValue) for invalid options.
+  void start_calibration(std::optional<HoldPose> pose = std::nullopt);
+  nlohmann::json calibration_state();
 
   const ServerCounters& counters() const noexcept;
   nlohmann::json stats_json() const;
