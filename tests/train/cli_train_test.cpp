@@ -69,6 +69,11 @@ TEST(CliTrain, BadArgumentsAreOneLineErrors) {
   EXPECT_EQ(run_cli("train" + data + " --width rnn4", log), 2);
   EXPECT_NE(read_text(log).find("expected NET=WIDTH"), std::string::npos) << read_text(log);
   EXPECT_EQ(run_cli("train" + data + " --width rnn4=abc", log), 2);
+  EXPECT_EQ(run_cli("train" + data + " --width rnn4=1.5", log), 2);
+  EXPECT_EQ(run_cli("train" + data + " --lr rnn4=-1e-3", log), 2);
+  EXPECT_NE(read_text(log).find("--lr rnn4=-1e-3: expected a positive number"), std::string::npos) << read_text(log);
+  EXPECT_EQ(run_cli("train" + data + " --lr rnn4", log), 2);
+  EXPECT_NE(read_text(log).find("expected NET=RATE"), std::string::npos) << read_text(log);
   EXPECT_EQ(run_cli("train" + data + " --nets rnn5", log), 2);
   EXPECT_NE(read_text(log).find("rnn5"), std::string::npos);
   EXPECT_EQ(run_cli("train" + data + " --config huge", log), 2);
@@ -77,7 +82,7 @@ TEST(CliTrain, BadArgumentsAreOneLineErrors) {
   EXPECT_EQ(run_cli("train --data " + (dir.path() / "none").string() + " -o x.safetensors", log), 2);
   EXPECT_EQ(run_cli("train --help", log), 0);
   for (const char* option : {"--data", "--config", "--nets", "--width", "--epochs", "--threads", "--seed", "--resume",
-                             "--stop-after", "--device", "--work-dir", "--holdout", "--batch", "-o"})
+                             "--stop-after", "--device", "--work-dir", "--holdout", "--batch", "--lr", "-o"})
     EXPECT_NE(read_text(log).find(option), std::string::npos) << option;
 }
 

@@ -92,12 +92,12 @@ std::vector<std::string> default_holdout(const std::vector<train::TrainingClip>&
 // NET=VALUE items (--width rnn4=128, --lr rnn4=1e-3); a width must be a whole number >= 1, a learning
 // rate a positive number.
 std::map<train::Net, double> parse_per_net(const std::vector<std::string>& values, const char* option,
-                                           const char* example, double minimum_integer) {
+                                           const char* value_name, const char* example, double minimum_integer) {
   std::map<train::Net, double> out;
   for (const auto& item : split_commas(values)) {
     const auto eq = item.find('=');
     if (eq == std::string::npos)
-      throw Error(ErrorKind::kUsage, std::string(option) + ": expected NET=VALUE (e.g. " + example + "), got '" + item + "'");
+      throw Error(ErrorKind::kUsage, std::string(option) + ": expected NET=" + value_name + " (e.g. " + example + "), got '" + item + "'");
     const train::Net net = train::parse_net(item.substr(0, eq));
     double value = 0;
     try {
@@ -121,8 +121,8 @@ int run_train(const TrainArgs& args) {
   std::vector<train::Net> nets;
   for (const auto& name : split_commas(args.nets)) nets.push_back(train::parse_net(name));
   if (nets.empty()) nets.assign(train::kAllNets.begin(), train::kAllNets.end());
-  const std::map<train::Net, double> widths = parse_per_net(args.widths, "--width", "rnn4=128", 1.0);
-  const std::map<train::Net, double> learning_rates = parse_per_net(args.learning_rates, "--lr", "rnn4=1e-3", 0.0);
+  const std::map<train::Net, double> widths = parse_per_net(args.widths, "--width", "WIDTH", "rnn4=128", 1.0);
+  const std::map<train::Net, double> learning_rates = parse_per_net(args.learning_rates, "--lr", "RATE", "rnn4=1e-3", 0.0);
   if (args.output.empty()) throw Error(ErrorKind::kUsage, "train: expected -o MODEL.safetensors");
 
   train::TrainOptions options;
