@@ -5,6 +5,8 @@
 // Each step benchmark reports `x_floor` = its time over the floor's.
 #include <benchmark/benchmark.h>
 
+#include "memory_floor.h"
+
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -87,21 +89,13 @@ fusion::SensorFrame make_frame(float confidence) {
   return f;
 }
 
-// One read pass over a buffer. Integer sums vectorise (a float sum would be bound by the add
-// latency, not by memory), so this is the streaming floor.
-std::uint64_t stream(const std::vector<std::uint64_t>& buffer) noexcept {
-  std::uint64_t sum = 0;
-  for (std::uint64_t v : buffer) sum += v;
-  return sum;
-}
-
-// Time of one pass over `bytes` of memory (best of several), for the x_floor counter.
+// Time of one read pass over `bytes` of memory (best of several), for the x_floor counter.
 double floor_seconds(std::int64_t bytes) {
-  const std::vector<std::uint64_t> buffer(static_cast<std::size_t>(bytes / 8), 1);
+  const bench::StreamBuffer& buffer = bench::stream_buffer(bytes);
   double best = 1e30;
   for (int rep = 0; rep < 20; ++rep) {
     const auto t0 = std::chrono::steady_clock::now();
-    benchmark::DoNotOptimize(stream(buffer));
+    benchmark::DoNotOptimize(bench::stream_sum(buffer.data.get(), buffer.floats));
     best = std::min(best, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   }
   return best;
@@ -139,8 +133,8 @@ void BM_EstimatorStep_paper_low(benchmark::State& state) { step_benchmark(state,
 
 void BM_MemoryFloor(benchmark::State& state) {
   const std::int64_t bytes = shared().weights.step_bytes();
-  const std::vector<std::uint64_t> buffer(static_cast<std::size_t>(bytes / 8), 1);
-  for (auto _ : state) benchmark::DoNotOptimize(stream(buffer));
+  const bench::StreamBuffer& buffer = bench::stream_buffer(bytes);
+  for (auto _ : state) benchmark::DoNotOptimize(bench::stream_sum(buffer.data.get(), buffer.floats));
   state.SetBytesProcessed(state.iterations() * bytes);
   state.counters["weight_MB"] = bytes / 1e6;
 }

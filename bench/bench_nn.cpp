@@ -18,6 +18,7 @@
 #include <memory>
 #include <vector>
 
+#include "memory_floor.h"
 #include "robustcap/nn/block_shape.h"
 #include "robustcap/nn/kernel_path.h"
 #include "robustcap/nn/recurrent_net.h"
@@ -29,39 +30,9 @@ using robustcap::nn::KernelPath;
 using robustcap::nn::RecurrentNet;
 using robustcap::nn::RecurrentState;
 
-typedef float V16 __attribute__((vector_size(64)));
-
-// Sum of n floats (n a multiple of 128), 8 independent 16-lane accumulators, one forward stream.
-__attribute__((target_clones("avx512f", "avx2", "default"))) float stream_sum(const float* data, std::size_t n) {
-  V16 acc[8] = {};
-  for (std::size_t i = 0; i < n; i += 128) {
-    for (int k = 0; k < 8; ++k) acc[k] += *reinterpret_cast<const V16*>(data + i + 16 * k);
-  }
-  V16 total = acc[0] + acc[1] + acc[2] + acc[3] + acc[4] + acc[5] + acc[6] + acc[7];
-  float s = 0.0f;
-  for (int j = 0; j < 16; ++j) s += total[j];
-  return s;
-}
-
-struct StreamBuffer {
-  explicit StreamBuffer(std::int64_t bytes)
-      : floats(static_cast<std::size_t>((bytes / 4 + 127) / 128 * 128)),
-        data(static_cast<float*>(std::aligned_alloc(64, floats * sizeof(float)))) {
-    for (std::size_t i = 0; i < floats; ++i) data.get()[i] = static_cast<float>(i % 7) * 0.125f;
-  }
-  struct Free {
-    void operator()(float* p) const noexcept { std::free(p); }
-  };
-  std::size_t floats;
-  std::unique_ptr<float, Free> data;
-};
-
-StreamBuffer& stream_buffer(std::int64_t bytes) {
-  static std::map<std::int64_t, std::unique_ptr<StreamBuffer>> buffers;
-  auto& b = buffers[bytes];
-  if (!b) b = std::make_unique<StreamBuffer>(bytes);
-  return *b;
-}
+using robustcap::bench::stream_buffer;
+using robustcap::bench::stream_sum;
+using robustcap::bench::StreamBuffer;
 
 double thread_cpu_now() {
   timespec ts{};
