@@ -40,8 +40,9 @@ if ((${#missing[@]})); then
 fi
 
 # three.js (embedded into the eval report at build time) and playwright-core (the headless report
-# check) come from npm; install them once, before CMake looks for web/node_modules.
-if [[ ! -d web/node_modules ]]; then
+# check) come from npm; install them (again when package-lock.json changed) before CMake looks for
+# web/node_modules.
+if [[ ! -f web/node_modules/.package-lock.json || web/package-lock.json -nt web/node_modules/.package-lock.json ]]; then
   (cd web && npm ci --no-audit --no-fund)
 fi
 
