@@ -1,8 +1,11 @@
 // Source skeletons, units, rest-frame detection, flavours and retargeting of every CMU clip.
 #include <gtest/gtest.h>
 
+#include <Eigen/Core>
+
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <numbers>
 #include <string>
 #include <vector>
@@ -289,6 +292,40 @@ TEST(Retarget, WalkKeepsTheLowestFootOnTheFloor) {
   EXPECT_LE(off_floor, 10) << "frames where the source's lowest sole is 5 cm or more off its floor:" << off_floor_frames;
   // And the floor is where a standing body's feet are: near y = 0 in the source's world.
   EXPECT_LT(std::abs(body_floor), 0.10);
+  // 3. Every frame, against the floor as it is: a line y = a + c s along the walk (s = the root's
+  //    ground position along the walk's direction, first to last frame), fitted by least squares
+  //    through the planted frames (the lowest third of the body's sole heights).
+  const Vec3f& first_root = posed.joints[0];
+  const Vec3f& last_root = posed.joints[static_cast<std::size_t>(n - 1) * body::kNumJoints];
+  Eigen::Vector2d walk(last_root.x() - first_root.x(), last_root.z() - first_root.z());
+  ASSERT_GT(walk.norm(), 1.0);  // 02_01 walks about 3.5 m
+  walk.normalize();
+  auto along = [&](int f) {
+    const Vec3f& root = posed.joints[static_cast<std::size_t>(f) * body::kNumJoints];
+    return walk.dot(Eigen::Vector2d(root.x() - first_root.x(), root.z() - first_root.z()));
+  };
+  std::vector<double> sorted_sole = body_sole;
+  std::sort(sorted_sole.begin(), sorted_sole.end());
+  const double planted_below = sorted_sole[sorted_sole.size() / 3];
+  double s0 = 0, s1 = 0, s2 = 0, y0 = 0, y1 = 0;
+  for (int f = 0; f < n; ++f) {
+    if (body_sole[f] > planted_below) continue;
+    const double x = along(f);
+    s0 += 1, s1 += x, s2 += x * x, y0 += body_sole[f], y1 += x * body_sole[f];
+  }
+  const double slope = (s0 * y1 - s1 * y0) / (s0 * s2 - s1 * s1);
+  const double offset = (y0 - slope * s1) / s0;
+  const double tilt_deg = std::atan(slope) * 180.0 / std::numbers::pi;
+  EXPECT_LT(std::abs(tilt_deg), 3.0);  // a floor, not a slope: the capture floor tilts ~0.9 degrees
+  double worst_plane = 0;
+  int worst_plane_frame = -1;
+  for (int f = 0; f < n; ++f) {
+    const double d = std::abs(body_sole[f] - (offset + slope * along(f)));
+    if (d > worst_plane) worst_plane = d, worst_plane_frame = f;
+  }
+  EXPECT_LT(worst_plane, 0.05) << "frame " << worst_plane_frame << ", floor tilt " << tilt_deg << " deg";
+  std::printf("02_01: lowest sole vs the fitted floor (tilt %.2f deg): worst %.2f cm at frame %d of %d\n",
+              tilt_deg, 100 * worst_plane, worst_plane_frame, n);
 }
 
 TEST(Retarget, RootScaledByLegLengthRatio) {
