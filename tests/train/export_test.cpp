@@ -71,6 +71,24 @@ TEST_P(ExportEquivalence, RuntimeStepEqualsTrainerForward) {
 INSTANTIATE_TEST_SUITE_P(AllNets, ExportEquivalence, ::testing::ValuesIn(kAllNets),
                          [](const auto& info) { return std::string(net_prefix(info.param)); });
 
+// The bundled default model (models/default-small.safetensors, what `robustcap run` and `demo` load):
+// the runtime's step equals the trainer's forward pass on it, every net, over a sequence.
+class DefaultModelEquivalence : public ::testing::TestWithParam<Net> {};
+
+TEST_P(DefaultModelEquivalence, RuntimeStepEqualsTrainerForward) {
+  const auto file = io::read_safetensors(std::string(ROBUSTCAP_SOURCE_DIR) + "/models/default-small.safetensors");
+  const std::string prefix(net_prefix(GetParam()));
+  const auto net = nn::RecurrentNet::from_tensors(file.tensors, prefix);
+  constexpr int kFrames = 60;
+  const auto in = random_inputs(kFrames, net.input_size(), 23);
+  const auto expected = trainer_forward(file.tensors, prefix, in, kFrames);
+  const auto got = runtime_forward(file.tensors, prefix, in, kFrames, nullptr);
+  EXPECT_LT(max_abs_diff(expected, got), 1e-5) << prefix;
+}
+
+INSTANTIATE_TEST_SUITE_P(AllNets, DefaultModelEquivalence, ::testing::ValuesIn(kAllNets),
+                         [](const auto& info) { return std::string(net_prefix(info.param)); });
+
 TEST(Export, InitNetStateMatchesRuntimeFeedback) {
   NetRecipe recipe = make_recipe(Net::kRnn2, Config::kSmall);
   recipe.hidden_size = 40;
