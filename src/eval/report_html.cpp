@@ -3,9 +3,11 @@
 #include <cmath>
 #include <cstdio>
 
+#include "robustcap/base/escape_xml.h"
 #include "robustcap/base/error.h"
 #include "robustcap/body/skeleton.h"
 #include "robustcap/eval/report.h"
+
 
 namespace robustcap::eval {
 namespace assets {
@@ -15,19 +17,6 @@ extern const std::size_t kThreeModuleJs_size;
 
 namespace {
 
-std::string escape_html(std::string_view s) {
-  std::string out;
-  for (char c : s) {
-    switch (c) {
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '&': out += "&amp;"; break;
-      case '"': out += "&quot;"; break;
-      default: out += c;
-    }
-  }
-  return out;
-}
 
 std::string base64(const unsigned char* data, std::size_t size) {
   static constexpr char kAlphabet[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
@@ -67,7 +56,7 @@ std::string script_safe(std::string json) {
 
 std::string summary_row(const std::string& name, const SequenceMetrics& m, bool is_mean) {
   std::string r = is_mean ? "<tr class=\"mean\">" : "<tr>";
-  r += "<td>" + escape_html(name) + "</td><td>" + std::to_string(m.frames) + "</td>";
+  r += "<td>" + escape_xml(name) + "</td><td>" + std::to_string(m.frames) + "</td>";
   r += "<td>" + fixed(m.mpjpe_m * 1000, 1) + "</td><td>" + fixed(m.pa_mpjpe_m * 1000, 1) + "</td>";
   r += "<td>" + (m.has_mesh ? fixed(m.pve_m * 1000, 1) : std::string("&ndash;")) + "</td>";
   r += "<td>" + fixed(m.sip_error_deg, 2) + "</td><td>" + fixed(m.angular_error_deg, 2) + "</td>";
@@ -291,14 +280,14 @@ std::string render_html_report(std::span<const SequenceReport> sequences, const 
   std::string html;
   html += "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n";
   html += "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n";
-  html += "<title>" + escape_html(options.title) + "</title>\n<style>" + std::string(kStyle) + "</style>\n</head>\n<body>\n";
-  html += "<header><h1>" + escape_html(options.title) + "</h1>\n";
+  html += "<title>" + escape_xml(options.title) + "</title>\n<style>" + std::string(kStyle) + "</style>\n</head>\n<body>\n";
+  html += "<header><h1>" + escape_xml(options.title) + "</h1>\n";
   const SequenceMetrics& first = sequences.front().metrics;
   html += std::string("<p>MPJPE / PA-MPJPE on ") +
           (first.keypoint_set == KeypointSet::kH36m14 ? "the 14 H36M keypoints (first 14 regressor rows, pelvis-centred)"
                                                        : "the 24 SMPL joints (no regressor given), root at the origin") +
           "; both motions put through the same body, root at the origin, root orientation kept.</p>\n";
-  for (const auto& note : options.notes) html += "<p>" + escape_html(note) + "</p>\n";
+  for (const auto& note : options.notes) html += "<p>" + escape_xml(note) + "</p>\n";
   html += "</header>\n<main>\n";
 
   // Summary table.
@@ -348,11 +337,11 @@ std::string render_html_report(std::span<const SequenceReport> sequences, const 
   // Per-sequence plots.
   for (std::size_t i = 0; i < sequences.size(); ++i) {
     const auto& s = sequences[i];
-    html += "<section>\n<details" + std::string(i == 0 ? " open" : "") + "><summary>" + escape_html(s.name) +
+    html += "<section>\n<details" + std::string(i == 0 ? " open" : "") + "><summary>" + escape_xml(s.name) +
             " &mdash; plots</summary>\n<div class=\"plots\">\n";
     if (!s.episodes.empty()) {
       html += "<h3>Vision-failure episodes: ";
-      for (std::size_t k = 0; k < s.episodes.size(); ++k) html += (k ? ", " : "") + escape_html(s.episodes[k].label);
+      for (std::size_t k = 0; k < s.episodes.size(); ++k) html += (k ? ", " : "") + escape_xml(s.episodes[k].label);
       html += "</h3>\n";
     }
     for (const auto& plot : sequence_plots(s)) html += plot.svg;

@@ -3,8 +3,10 @@
 #include <cmath>
 #include <cstdio>
 
+#include "robustcap/base/escape_xml.h"
 #include "robustcap/body/skeleton.h"
 #include "robustcap/eval/report.h"
+
 #include "svg_chart.h"
 
 namespace robustcap::eval {
@@ -20,19 +22,6 @@ std::string num(double v) {
   return b;
 }
 
-std::string escape_xml(std::string_view s) {
-  std::string out;
-  for (char c : s) {
-    switch (c) {
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '&': out += "&amp;"; break;
-      case '"': out += "&quot;"; break;
-      default: out += c;
-    }
-  }
-  return out;
-}
 
 // A "nice" axis step (1, 2 or 5 times a power of ten) giving about `ticks` intervals.
 double nice_step(double range, int ticks) {

@@ -1,12 +1,14 @@
 // CSV logs and hand-written SVG learning curves.
 #include "learning_curve.h"
 
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <sstream>
 
+#include "robustcap/base/escape_xml.h"
 #include "robustcap/base/error.h"
 
 namespace robustcap::train {
@@ -24,19 +26,6 @@ std::string fmt(double v, const char* spec = "%.6g") {
   return buf;
 }
 
-std::string xml_escape(const std::string& s) {
-  std::string out;
-  for (char c : s) {
-    switch (c) {
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '&': out += "&amp;"; break;
-      case '"': out += "&quot;"; break;
-      default: out += c;
-    }
-  }
-  return out;
-}
 
 // Log10 range of the positive finite values, padded so a flat curve still has height.
 std::pair<double, double> log_range(const std::vector<double>& values) {
@@ -88,7 +77,7 @@ void write_learning_curve_svg(const std::filesystem::path& path, const std::stri
   svg << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << kWidth << "\" height=\"" << kHeight
       << "\" viewBox=\"0 0 " << kWidth << ' ' << kHeight << "\" font-family=\"sans-serif\" font-size=\"12\">\n";
   svg << "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n";
-  svg << "<text x=\"" << kWidth / 2 << "\" y=\"24\" text-anchor=\"middle\" font-size=\"16\">" << xml_escape(title)
+  svg << "<text x=\"" << kWidth / 2 << "\" y=\"24\" text-anchor=\"middle\" font-size=\"16\">" << escape_xml(title)
       << "</text>\n";
   svg << "<rect x=\"" << kLeft << "\" y=\"" << kTop << "\" width=\"" << plot_w << "\" height=\"" << plot_h
       << "\" fill=\"none\" stroke=\"black\"/>\n";
@@ -123,7 +112,7 @@ void write_learning_curve_svg(const std::filesystem::path& path, const std::stri
   polyline(metric, metric_lo, metric_hi, "#d62728");
   svg << "<text x=\"" << kLeft + 10 << "\" y=\"" << kTop + 16 << "\" fill=\"#1f77b4\">training loss (left, log)</text>\n";
   svg << "<text x=\"" << kLeft + 10 << "\" y=\"" << kTop + 32 << "\" fill=\"#d62728\">validation "
-      << xml_escape(metric_name) << " (right, log)</text>\n";
+      << escape_xml(metric_name) << " (right, log)</text>\n";
   svg << "</svg>\n";
   auto out = open_for_write(path);
   out << svg.str();
