@@ -2,7 +2,7 @@
 // built-in body), in the high-confidence regime (rnn4 + rnn6 on real data) and in the low regime
 // (vision updater: synthetic landmarks, then rnn6 + rnn4). BM_MemoryFloor streams as many bytes as
 // the weights one step reads: a step cannot be faster than that on a memory-bound machine.
-// Each step benchmark reports `x_floor` = its time over the floor's.
+// Each step benchmark reports `x_floor` = its time over the floor's (bench/memory_floor.h).
 #include <benchmark/benchmark.h>
 
 #include "memory_floor.h"
@@ -89,18 +89,6 @@ fusion::SensorFrame make_frame(float confidence) {
   return f;
 }
 
-// Time of one read pass over `bytes` of memory (best of several), for the x_floor counter.
-double floor_seconds(std::int64_t bytes) {
-  const bench::StreamBuffer& buffer = bench::stream_buffer(bytes);
-  double best = 1e30;
-  for (int rep = 0; rep < 20; ++rep) {
-    const auto t0 = std::chrono::steady_clock::now();
-    benchmark::DoNotOptimize(bench::stream_sum(buffer.data.get(), buffer.floats));
-    best = std::min(best, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-  }
-  return best;
-}
-
 void step_benchmark(benchmark::State& state, float confidence) {
   Shared& s = shared();
   fusion::Estimator estimator(s.weights, s.body);
@@ -110,20 +98,22 @@ void step_benchmark(benchmark::State& state, float confidence) {
   fusion::Estimate estimate;
   (void)estimator.step(frame, first, estimate);
   const fusion::FrameOptions next;
-  const auto t0 = std::chrono::steady_clock::now();
+  const double cpu0 = bench::thread_cpu_now(), wall0 = bench::wall_now();
   for (auto _ : state) {
     const Status st = estimator.step(frame, next, estimate);
     benchmark::DoNotOptimize(estimate.p_camera_root.data());
     if (!st.ok()) state.SkipWithError(std::string(st.message()).c_str());
   }
-  const double step_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() /
-                        static_cast<double>(std::max<std::int64_t>(1, state.iterations()));
+  const double n = static_cast<double>(std::max<std::int64_t>(1, state.iterations()));
+  const bench::Seconds step{(bench::thread_cpu_now() - cpu0) / n, (bench::wall_now() - wall0) / n};
   const std::int64_t bytes = s.weights.step_bytes();
-  const double floor_s = floor_seconds(bytes);
+  const bench::Seconds floor = bench::floor_seconds(bytes);
   state.SetBytesProcessed(state.iterations() * bytes);
   state.counters["weight_MB"] = bytes / 1e6;
-  state.counters["floor_us"] = floor_s * 1e6;
-  state.counters["x_floor"] = step_s / floor_s;
+  state.counters["floor_us"] = floor.cpu * 1e6;
+  // Thread CPU time over the floor's (1.0 = at the floor); x_floor_wall in elapsed time.
+  state.counters["x_floor"] = step.cpu / floor.cpu;
+  state.counters["x_floor_wall"] = step.wall / floor.wall;
   state.counters["high_regime"] = estimate.branches.high;
   state.counters["vision_updater"] = estimate.branches.vision_updater;
 }

@@ -2,7 +2,7 @@
 //
 // A recurrent step at batch 1 is a few matrix-vector products over weights far larger than the
 // caches, so its floor is the time to read the weights once. BM_MemoryStreamFloor measures that
-// floor directly (a read-sum of a buffer of the same size, one thread); every step benchmark
+// floor directly (a read-sum of a buffer of the same size, one thread; bench/memory_floor.h); every step benchmark
 // reports GB/s and floor_ratio = step time / floor time for its own byte count (1.0 = at the floor),
 // both in thread CPU time (robust on a shared machine; Google Benchmark's CPU column), and
 // floor_ratio_wall in elapsed time.
@@ -11,8 +11,6 @@
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
-#include <chrono>
-#include <ctime>
 #include <cstdlib>
 #include <map>
 #include <memory>
@@ -34,40 +32,10 @@ using robustcap::bench::stream_buffer;
 using robustcap::bench::stream_sum;
 using robustcap::bench::StreamBuffer;
 
-double thread_cpu_now() {
-  timespec ts{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
-}
-double wall_now() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
-
-struct Seconds {
-  double cpu = 0.0;   // this thread's CPU time
-  double wall = 0.0;  // elapsed time
-};
-
-// Median time of one read-sum over `bytes`, measured right after the benchmark loop it is compared
-// with, so both see the same load on a shared machine. Thread CPU time is the figure to trust there
-// (it leaves out the time other processes held the core); wall time is reported too.
-Seconds floor_seconds(std::int64_t bytes) {
-  StreamBuffer& buffer = stream_buffer(bytes);
-  std::vector<double> cpu, wall;
-  const int reps = bytes > (64 << 20) ? 21 : 301;
-  for (int r = 0; r < reps + 2; ++r) {
-    const double c0 = thread_cpu_now(), w0 = wall_now();
-    benchmark::DoNotOptimize(stream_sum(buffer.data.get(), buffer.floats));
-    const double c1 = thread_cpu_now(), w1 = wall_now();
-    if (r >= 2) {
-      cpu.push_back(c1 - c0);
-      wall.push_back(w1 - w0);
-    }
-  }
-  auto median = [](std::vector<double>& v) {
-    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-    return v[v.size() / 2];
-  };
-  return Seconds{median(cpu), median(wall)};
-}
+using robustcap::bench::floor_seconds;
+using robustcap::bench::Seconds;
+using robustcap::bench::thread_cpu_now;
+using robustcap::bench::wall_now;
 
 // Times the benchmark loop itself (thread CPU and wall), for the floor ratios.
 class LoopTimer {
@@ -173,6 +141,10 @@ std::int64_t paper_step_bytes() {
 
 // One step of all six nets (rnn2, rnn3, rnn4, rnn6, rnn7, rnn8): the estimator's per-frame network cost.
 void BM_PaperNetsStep(benchmark::State& state, KernelPath path) {
+  if (!robustcap::nn::kernel_path_supported(path)) {
+    state.SkipWithError("this CPU lacks the instructions of this kernel path");
+    return;
+  }
   const auto& nets = paper_nets();
   const KernelPath before = robustcap::nn::active_kernel_path();
   robustcap::nn::set_kernel_path(path);
@@ -209,6 +181,7 @@ BENCHMARK_CAPTURE(BM_LstmStep, portable, KernelPath::kPortable)->Arg(1280)->Unit
 BENCHMARK(BM_LstmStepBatch)->Args({1280, 1})->Args({1280, 4})->Args({1280, 16})->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_MemoryStreamFloor)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_PaperNetsStep, best, robustcap::nn::best_kernel_path())->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PaperNetsStep, avx2, KernelPath::kAvx2)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_PaperNetsStep, portable, KernelPath::kPortable)->Unit(benchmark::kMillisecond);
 
 }  // namespace

@@ -4,6 +4,7 @@
 #include "nn/matvec.h"
 
 #include <algorithm>
+#include <cstdint>
 #include <cstring>
 
 // Bit-identical paths need every product rounded before it is added. GCC contracts a*b+c into an
@@ -19,20 +20,28 @@ namespace robustcap::nn::detail {
 
 namespace {
 
-// Software prefetch distance, in floats (8 KB ahead of the chunk being read). The hardware
-// prefetchers alone left the AVX-512 kernel at ~1.4-1.6x the read-sum floor on the development
-// machine (AMD EPYC, 1 thread); one prefetch per cache line 8 KB ahead brought it to ~1.2x.
-// Prefetching past the end of the matrix is harmless (a prefetch never faults).
-// ROBUSTCAP_NN_PREFETCH_FLOATS=0 at compile time switches it off (for A/B measurements).
+// Software prefetch: one prefetch per 4 KB page of weights, 32 KB (8 pages) ahead; the hardware
+// prefetchers fetch the lines between but stop at page boundaries, which the prefetch opens ahead
+// of them. Measured on the development machine (AMD EPYC Zen 5, 1 thread, 8-52 MB matrices, against
+// the same read pattern in a plain read-sum): no software prefetch ~1.2-1.4x the floor, one per
+// cache line ~1.5x (the prefetches crowd the miss queue the hardware stream already fills), one
+// per chunk (512 B) ~1.1x, one per page ~1.0x. Prefetching past the end of a matrix is harmless
+// (a prefetch never faults). ROBUSTCAP_NN_PREFETCH_FLOATS=0 at compile time switches it off (for
+// A/B measurements).
 #ifndef ROBUSTCAP_NN_PREFETCH_FLOATS
-#define ROBUSTCAP_NN_PREFETCH_FLOATS 2048
+#define ROBUSTCAP_NN_PREFETCH_FLOATS 8192
 #endif
 constexpr int kPrefetchFloats = ROBUSTCAP_NN_PREFETCH_FLOATS;
+constexpr std::uintptr_t kPageBytes = 4096;
+constexpr std::uintptr_t kChunkBytes = kBlockRows * kLanes * sizeof(float);
+static_assert(kPageBytes % kChunkBytes == 0);
 
+// Called once per chunk at its start `p`; prefetches for the chunk that begins a page.
 inline void prefetch_chunk(const float* p) noexcept {
 #if defined(__GNUC__)
-  if constexpr (kPrefetchFloats > 0)
-    for (int r = 0; r < kBlockRows; ++r) __builtin_prefetch(p + kPrefetchFloats + r * kLanes, 0, 3);
+  if constexpr (kPrefetchFloats > 0) {
+    if ((reinterpret_cast<std::uintptr_t>(p) & (kPageBytes - 1)) < kChunkBytes) __builtin_prefetch(p + kPrefetchFloats, 0, 3);
+  }
 #else
   (void)p;
 #endif
@@ -91,57 +100,139 @@ void matvec_batch_portable(const PackedMatrix& w, const float* const* xs, int co
 #if defined(__GNUC__) && defined(__x86_64__)
 #define ROBUSTCAP_HAVE_X86_PATHS 1
 
+// The 16 lanes of one chunk row, in the widest registers a target has: one zmm (Zmm16) or a pair
+// of ymm (Ymm16; GCC's 64-byte vector on AVX2 compiles to poor code, and 8 rows x 16 lanes need
+// all 16 ymm registers, so the pair is explicit). Both do the same lane-wise float operations, so
+// the same bits as the portable path.
 typedef float V16 __attribute__((vector_size(64)));
+typedef int I16 __attribute__((vector_size(64)));
+typedef float V8 __attribute__((vector_size(32)));
+typedef int I8 __attribute__((vector_size(32)));
 
-// Inlined into each target-specific caller, where V16 arithmetic becomes one zmm or two ymm ops.
-__attribute__((always_inline)) inline void matvec_vector_body(const PackedMatrix& w, const float* x,
-                                                              const float* bias, float* y) noexcept {
-  const int chunks = w.chunks();
-  const float* p = w.data();
-  for (int block = 0; block < w.row_blocks(); ++block) {
-    V16 acc[kBlockRows] = {};
-    for (int k = 0; k < chunks; ++k) {
-      V16 xk;
-      std::memcpy(&xk, x + k * kLanes, sizeof(xk));  // input need not be aligned; it sits in L1
-      prefetch_chunk(p);
-      for (int r = 0; r < kBlockRows; ++r) {
-        const V16 wr = *reinterpret_cast<const V16*>(p + r * kLanes);  // 64-byte aligned by packing
-        acc[r] += wr * xk;
-      }
-      p += kBlockRows * kLanes;
-    }
-    const int row0 = block * kBlockRows;
-    const int n = std::min(kBlockRows, w.rows() - row0);
-    for (int r = 0; r < n; ++r) {
-      float lanes[kLanes];
-      std::memcpy(lanes, &acc[r], sizeof(lanes));
-      y[row0 + r] = reduce_lanes(lanes) + bias[row0 + r];
-    }
+struct Zmm16 {
+  V16 v;
+  __attribute__((always_inline)) static Zmm16 zero() noexcept { return {V16{}}; }
+  __attribute__((always_inline)) static Zmm16 load(const float* p) noexcept {  // p need not be aligned
+    Zmm16 r;
+    std::memcpy(&r.v, p, sizeof(r.v));
+    return r;
   }
+  __attribute__((always_inline)) void add_product(const Zmm16& w, const Zmm16& x) noexcept { v += w.v * x.v; }
+};
+
+struct Ymm16 {
+  V8 lo, hi;
+  __attribute__((always_inline)) static Ymm16 zero() noexcept { return {V8{}, V8{}}; }
+  __attribute__((always_inline)) static Ymm16 load(const float* p) noexcept {
+    Ymm16 r;
+    std::memcpy(&r.lo, p, sizeof(r.lo));
+    std::memcpy(&r.hi, p + 8, sizeof(r.hi));
+    return r;
+  }
+  __attribute__((always_inline)) void add_product(const Ymm16& w, const Ymm16& x) noexcept {
+    lo += w.lo * x.lo;
+    hi += w.hi * x.hi;
+  }
+};
+
+// reduce_lanes() of the 8 rows of a block at once: the same additions of the same pairs (lane j
+// with lane j + w, for w = 8, 4, 2, 1), so the same bits, in shuffle-and-add steps instead of
+// 8 x 15 scalar adds. sums[r] is row r's sum (r < 8). (Results go through memory, not a vector
+// return value, so that no function outside the target-specific callers returns a vector.)
+static_assert(kBlockRows == 8 && kLanes == 16, "block_sums() is written for 8 x 16 blocks");
+
+// The steps w = 4, 2, 1 on s[r] = 8 lanes of row r (after w = 8).
+__attribute__((always_inline)) inline void block_sums_8(const V8* s, float (&sums)[kLanes]) noexcept {
+  const I8 lo4{0, 1, 2, 3, 8, 9, 10, 11}, hi4{4, 5, 6, 7, 12, 13, 14, 15};
+  const V8 s01 = __builtin_shuffle(s[0], s[1], lo4) + __builtin_shuffle(s[0], s[1], hi4);
+  const V8 s23 = __builtin_shuffle(s[2], s[3], lo4) + __builtin_shuffle(s[2], s[3], hi4);
+  const V8 s45 = __builtin_shuffle(s[4], s[5], lo4) + __builtin_shuffle(s[4], s[5], hi4);
+  const V8 s67 = __builtin_shuffle(s[6], s[7], lo4) + __builtin_shuffle(s[6], s[7], hi4);
+  const I8 lo2{0, 1, 4, 5, 8, 9, 12, 13}, hi2{2, 3, 6, 7, 10, 11, 14, 15};
+  const V8 t0 = __builtin_shuffle(s01, s23, lo2) + __builtin_shuffle(s01, s23, hi2);
+  const V8 t1 = __builtin_shuffle(s45, s67, lo2) + __builtin_shuffle(s45, s67, hi2);
+  const I8 even{0, 2, 4, 6, 8, 10, 12, 14}, odd{1, 3, 5, 7, 9, 11, 13, 15};
+  const V8 u = __builtin_shuffle(t0, t1, even) + __builtin_shuffle(t0, t1, odd);
+  std::memcpy(sums, &u, sizeof(u));
 }
 
-// Batch body: per row block, vectors in groups of kGroup share each weight load (kGroup *
-// kBlockRows accumulators must fit the register file: 2 for AVX-512's 32 zmm, 1 for AVX2's 16 ymm).
-template <int kGroup>
-__attribute__((always_inline)) inline void matvec_batch_group(const float* block_data, int chunks, const float* const* xs,
-                                                              V16 (&acc)[kGroup][kBlockRows]) noexcept {
+__attribute__((always_inline)) inline void block_sums(const Ymm16* acc, float (&sums)[kLanes]) noexcept {
+  V8 s[kBlockRows];
+  for (int r = 0; r < kBlockRows; ++r) s[r] = acc[r].lo + acc[r].hi;  // w = 8
+  block_sums_8(s, sums);
+}
+
+__attribute__((always_inline)) inline void block_sums(const Zmm16* acc, float (&sums)[kLanes]) noexcept {
+  const I16 lo8{0, 1, 2, 3, 4, 5, 6, 7, 16, 17, 18, 19, 20, 21, 22, 23};
+  const I16 hi8{8, 9, 10, 11, 12, 13, 14, 15, 24, 25, 26, 27, 28, 29, 30, 31};
+  // w = 8: rows (2i, 2i + 1), 8 lanes each.
+  const V16 s01 = __builtin_shuffle(acc[0].v, acc[1].v, lo8) + __builtin_shuffle(acc[0].v, acc[1].v, hi8);
+  const V16 s23 = __builtin_shuffle(acc[2].v, acc[3].v, lo8) + __builtin_shuffle(acc[2].v, acc[3].v, hi8);
+  const V16 s45 = __builtin_shuffle(acc[4].v, acc[5].v, lo8) + __builtin_shuffle(acc[4].v, acc[5].v, hi8);
+  const V16 s67 = __builtin_shuffle(acc[6].v, acc[7].v, lo8) + __builtin_shuffle(acc[6].v, acc[7].v, hi8);
+  // w = 4: rows 0-3 and 4-7, 4 lanes each.
+  const I16 lo4{0, 1, 2, 3, 8, 9, 10, 11, 16, 17, 18, 19, 24, 25, 26, 27};
+  const I16 hi4{4, 5, 6, 7, 12, 13, 14, 15, 20, 21, 22, 23, 28, 29, 30, 31};
+  const V16 t0 = __builtin_shuffle(s01, s23, lo4) + __builtin_shuffle(s01, s23, hi4);
+  const V16 t1 = __builtin_shuffle(s45, s67, lo4) + __builtin_shuffle(s45, s67, hi4);
+  // w = 2: rows 0-7, 2 lanes each.
+  const I16 lo2{0, 1, 4, 5, 8, 9, 12, 13, 16, 17, 20, 21, 24, 25, 28, 29};
+  const I16 hi2{2, 3, 6, 7, 10, 11, 14, 15, 18, 19, 22, 23, 26, 27, 30, 31};
+  const V16 u = __builtin_shuffle(t0, t1, lo2) + __builtin_shuffle(t0, t1, hi2);
+  // w = 1: one lane per row.
+  const I16 even{0, 2, 4, 6, 8, 10, 12, 14, 0, 2, 4, 6, 8, 10, 12, 14};
+  const I16 odd{1, 3, 5, 7, 9, 11, 13, 15, 1, 3, 5, 7, 9, 11, 13, 15};
+  const V16 v = __builtin_shuffle(u, even) + __builtin_shuffle(u, odd);
+  std::memcpy(sums, &v, sizeof(sums));
+}
+
+// y[row0 + r] = row r's sum + bias, for the n <= 8 real rows of the block.
+template <class Vec>
+__attribute__((always_inline)) inline void store_block(const Vec* acc, const float* bias, int row0, int n,
+                                                       float* y) noexcept {
+  float sums[kLanes];
+  block_sums(acc, sums);
+  for (int r = 0; r < n; ++r) y[row0 + r] = sums[r] + bias[row0 + r];
+}
+
+// The accumulators of one row block for kGroup input vectors: acc[g][r] holds the 16 lane sums of
+// row r times xs[g] (kGroup * kBlockRows accumulators must fit the register file: 2 for AVX-512's
+// 32 zmm, 1 for AVX2's 16 ymm pairs).
+template <class Vec, int kGroup>
+__attribute__((always_inline)) inline void block_products(const float* block_data, int chunks, const float* const* xs,
+                                                          Vec (&acc)[kGroup][kBlockRows]) noexcept {
   const float* p = block_data;
   for (int g = 0; g < kGroup; ++g) {
-    for (int r = 0; r < kBlockRows; ++r) acc[g][r] = V16{};
+    for (int r = 0; r < kBlockRows; ++r) acc[g][r] = Vec::zero();
   }
   for (int k = 0; k < chunks; ++k) {
-    V16 xk[kGroup];
-    for (int g = 0; g < kGroup; ++g) std::memcpy(&xk[g], xs[g] + k * kLanes, sizeof(V16));
+    Vec xk[kGroup];
+    for (int g = 0; g < kGroup; ++g) xk[g] = Vec::load(xs[g] + k * kLanes);  // in L1
     prefetch_chunk(p);
     for (int r = 0; r < kBlockRows; ++r) {
-      const V16 wr = *reinterpret_cast<const V16*>(p + r * kLanes);
-      for (int g = 0; g < kGroup; ++g) acc[g][r] += wr * xk[g];
+      const Vec wr = Vec::load(p + r * kLanes);
+      for (int g = 0; g < kGroup; ++g) acc[g][r].add_product(wr, xk[g]);
     }
     p += kBlockRows * kLanes;
   }
 }
 
-template <int kGroup>
+// Inlined into each target-specific caller.
+template <class Vec>
+__attribute__((always_inline)) inline void matvec_vector_body(const PackedMatrix& w, const float* x,
+                                                              const float* bias, float* y) noexcept {
+  const int chunks = w.chunks();
+  const std::size_t block_floats = static_cast<std::size_t>(chunks) * kBlockRows * kLanes;
+  for (int block = 0; block < w.row_blocks(); ++block) {
+    Vec acc[1][kBlockRows];
+    block_products<Vec, 1>(w.data() + block * block_floats, chunks, &x, acc);
+    const int row0 = block * kBlockRows;
+    store_block(acc[0], bias, row0, std::min(kBlockRows, w.rows() - row0), y);
+  }
+}
+
+// Batch body: per row block, vectors in groups of kGroup share each weight load.
+template <class Vec, int kGroup>
 __attribute__((always_inline)) inline void matvec_batch_body(const PackedMatrix& w, const float* const* xs, int count,
                                                              const float* bias, float* const* ys) noexcept {
   const int chunks = w.chunks();
@@ -150,45 +241,38 @@ __attribute__((always_inline)) inline void matvec_batch_body(const PackedMatrix&
     const float* block_data = w.data() + block * block_floats;
     const int row0 = block * kBlockRows;
     const int n = std::min(kBlockRows, w.rows() - row0);
-    auto store = [&](const V16* acc, float* y) {
-      for (int r = 0; r < n; ++r) {
-        float lanes[kLanes];
-        std::memcpy(lanes, &acc[r], sizeof(lanes));
-        y[row0 + r] = reduce_lanes(lanes) + bias[row0 + r];
-      }
-    };
     int v = 0;
     for (; v + kGroup <= count; v += kGroup) {
-      V16 acc[kGroup][kBlockRows];
-      matvec_batch_group<kGroup>(block_data, chunks, xs + v, acc);
-      for (int g = 0; g < kGroup; ++g) store(acc[g], ys[v + g]);
+      Vec acc[kGroup][kBlockRows];
+      block_products<Vec, kGroup>(block_data, chunks, xs + v, acc);
+      for (int g = 0; g < kGroup; ++g) store_block(acc[g], bias, row0, n, ys[v + g]);
     }
     for (; v < count; ++v) {
-      V16 acc[1][kBlockRows];
-      matvec_batch_group<1>(block_data, chunks, xs + v, acc);
-      store(acc[0], ys[v]);
+      Vec acc[1][kBlockRows];
+      block_products<Vec, 1>(block_data, chunks, xs + v, acc);
+      store_block(acc[0], bias, row0, n, ys[v]);
     }
   }
 }
 
 __attribute__((target("avx2"))) void matvec_batch_avx2(const PackedMatrix& w, const float* const* xs, int count,
                                                        const float* bias, float* const* ys) noexcept {
-  matvec_batch_body<1>(w, xs, count, bias, ys);
+  matvec_batch_body<Ymm16, 1>(w, xs, count, bias, ys);
 }
 
 __attribute__((target("avx512f"))) void matvec_batch_avx512(const PackedMatrix& w, const float* const* xs, int count,
                                                             const float* bias, float* const* ys) noexcept {
-  matvec_batch_body<2>(w, xs, count, bias, ys);
+  matvec_batch_body<Zmm16, 2>(w, xs, count, bias, ys);
 }
 
 __attribute__((target("avx2"))) void matvec_avx2(const PackedMatrix& w, const float* x, const float* bias,
                                                  float* y) noexcept {
-  matvec_vector_body(w, x, bias, y);
+  matvec_vector_body<Ymm16>(w, x, bias, y);
 }
 
 __attribute__((target("avx512f"))) void matvec_avx512(const PackedMatrix& w, const float* x,
                                                       const float* bias, float* y) noexcept {
-  matvec_vector_body(w, x, bias, y);
+  matvec_vector_body<Zmm16>(w, x, bias, y);
 }
 #endif
 
