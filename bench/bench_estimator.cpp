@@ -121,17 +121,19 @@ void step_benchmark(benchmark::State& state, float confidence) {
 void BM_EstimatorStep_paper_high(benchmark::State& state) { step_benchmark(state, 0.9f); }
 void BM_EstimatorStep_paper_low(benchmark::State& state) { step_benchmark(state, 0.3f); }
 
-void BM_MemoryFloor(benchmark::State& state) {
+// The floor's two read-sums on their own (x_floor takes the faster).
+void BM_MemoryFloor(benchmark::State& state, float (*read_sum)(const float*, std::size_t)) {
   const std::int64_t bytes = shared().weights.step_bytes();
   const bench::StreamBuffer& buffer = bench::stream_buffer(bytes);
-  for (auto _ : state) benchmark::DoNotOptimize(bench::stream_sum(buffer.data.get(), buffer.floats));
+  for (auto _ : state) benchmark::DoNotOptimize(read_sum(buffer.data.get(), buffer.floats));
   state.SetBytesProcessed(state.iterations() * bytes);
   state.counters["weight_MB"] = bytes / 1e6;
 }
 
 BENCHMARK(BM_EstimatorStep_paper_high)->Name("BM_EstimatorStep/paper/high_confidence")->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_EstimatorStep_paper_low)->Name("BM_EstimatorStep/paper/low_confidence")->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_MemoryFloor)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_MemoryFloor, plain, &bench::stream_sum)->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_MemoryFloor, page_prefetch, &bench::stream_sum_prefetched)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 

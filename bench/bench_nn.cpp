@@ -29,7 +29,6 @@ using robustcap::nn::RecurrentNet;
 using robustcap::nn::RecurrentState;
 
 using robustcap::bench::stream_buffer;
-using robustcap::bench::stream_sum;
 using robustcap::bench::StreamBuffer;
 
 using robustcap::bench::floor_seconds;
@@ -166,12 +165,13 @@ void BM_PaperNetsStep(benchmark::State& state, KernelPath path) {
   report(state, paper_step_bytes(), timer);
 }
 
-// The floor itself: a read-sum of as many bytes as BM_PaperNetsStep streams.
-void BM_MemoryStreamFloor(benchmark::State& state) {
+// The floor's two read-sums of as many bytes as BM_PaperNetsStep streams, on their own (its
+// floor_ratio is against the faster one, so the slower one shows how much the prefetch gains).
+void BM_MemoryStreamFloor(benchmark::State& state, float (*read_sum)(const float*, std::size_t)) {
   const std::int64_t bytes = paper_step_bytes();
   StreamBuffer& buffer = stream_buffer(bytes);
   LoopTimer timer;
-  for (auto _ : state) benchmark::DoNotOptimize(stream_sum(buffer.data.get(), buffer.floats));
+  for (auto _ : state) benchmark::DoNotOptimize(read_sum(buffer.data.get(), buffer.floats));
   report(state, bytes, timer);
 }
 
@@ -179,7 +179,9 @@ BENCHMARK_CAPTURE(BM_LstmStep, best, robustcap::nn::best_kernel_path())
     ->Arg(64)->Arg(512)->Arg(1024)->Arg(1280)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_LstmStep, portable, KernelPath::kPortable)->Arg(1280)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_LstmStepBatch)->Args({1280, 1})->Args({1280, 4})->Args({1280, 16})->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_MemoryStreamFloor)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_MemoryStreamFloor, plain, &robustcap::bench::stream_sum)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_MemoryStreamFloor, page_prefetch, &robustcap::bench::stream_sum_prefetched)
+    ->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_PaperNetsStep, best, robustcap::nn::best_kernel_path())->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_PaperNetsStep, avx2, KernelPath::kAvx2)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_PaperNetsStep, portable, KernelPath::kPortable)->Unit(benchmark::kMillisecond);
