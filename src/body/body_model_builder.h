@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "robustcap/body/body_model.h"
+#include "robustcap/math/filled.h"
 
 namespace robustcap::body {
 
@@ -14,7 +15,7 @@ class BodyModelBuilder {
   // The arrays in the model's frame before centring (SMPL J and V, metres).
   struct Input {
     std::string name;
-    std::array<Vec3f, kNumJoints> joints{};  // J (joint 0 becomes pelvis_offset)
+    std::array<Vec3f, kNumJoints> joints = math::zero_vectors<kNumJoints>();  // J (joint 0 becomes pelvis_offset)
     std::vector<Vec3f> vertices;             // V; empty = no mesh (then weights and faces are empty too)
     std::vector<float> weights;              // [V][24] row-major
     std::vector<std::array<int, 3>> faces;

@@ -6,6 +6,7 @@
 #include "robustcap/base/error.h"
 #include "robustcap/body/kinematics.h"
 #include "robustcap/eval/report.h"
+#include "robustcap/math/filled.h"
 
 namespace robustcap::eval {
 namespace {
@@ -58,7 +59,7 @@ EpisodeMark parse_episode_mark(std::string_view text, std::string_view source) {
 
 std::vector<Vec3f> posed_joints(const body::BodyModel& body, const MotionView& motion) {
   std::vector<Vec3f> out(static_cast<std::size_t>(motion.frames) * body::kNumJoints);
-  std::array<Mat3f, body::kNumJoints> global{};
+  std::array<Mat3f, body::kNumJoints> global = math::identity_matrices<body::kNumJoints>();
   for (int t = 0; t < motion.frames; ++t) {
     const auto tu = static_cast<std::size_t>(t);
     const Vec3f root = motion.tran.empty() ? Vec3f::Zero() : motion.tran[tu];

@@ -5,6 +5,7 @@
 #include "robustcap/base/error.h"
 #include "robustcap/body/kinematics.h"
 #include "robustcap/eval/metrics.h"
+#include "robustcap/math/filled.h"
 
 namespace robustcap::eval {
 namespace {
@@ -20,8 +21,8 @@ double mean_of(const std::vector<double>& v) {
 
 // One posed body with the root joint at the origin, root orientation kept; buffers reused per frame.
 struct PosedBody {
-  std::array<Mat3f, body::kNumJoints> global{};
-  std::array<Vec3f, body::kNumJoints> joints{};
+  std::array<Mat3f, body::kNumJoints> global = math::identity_matrices<body::kNumJoints>();
+  std::array<Vec3f, body::kNumJoints> joints = math::zero_vectors<body::kNumJoints>();
   std::vector<Vec3f> vertices;
   std::vector<Vec3f> keypoints;
 

@@ -10,6 +10,7 @@
 
 #include "robustcap/body/keypoint_normalization.h"
 #include "robustcap/body/kinematics.h"
+#include "robustcap/math/filled.h"
 #include "robustcap/nn/recurrent_net.h"
 
 namespace robustcap::fusion {
@@ -74,26 +75,26 @@ struct Estimator::State {
   // Sequence state (spec §5.2).
   std::vector<nn::RecurrentState> nets;  // by Net index
   bool has_last_pfoot = false;
-  std::array<Vec3f, kNumFeet> last_pfoot{};
+  std::array<Vec3f, kNumFeet> last_pfoot = math::zero_vectors<kNumFeet>();
   bool has_last_tran = false;
   Vec3f last_tran = Vec3f::Zero();
-  std::array<Vec3f, kFloorSamples> floor{};
+  std::array<Vec3f, kFloorSamples> floor = math::zero_vectors<kFloorSamples>();
   int floor_len = 0;
   bool first_reach = true;
   // Live mode, kept across reset() like the original's class-level counter.
   int update_vision_count = 0;
-  std::array<Vec3f, kNumLandmarks> cached_m33{};
-  std::array<Vec3f, kNumJoints> cached_jw{};
+  std::array<Vec3f, kNumLandmarks> cached_m33 = math::zero_vectors<kNumLandmarks>();
+  std::array<Vec3f, kNumJoints> cached_jw = math::zero_vectors<kNumJoints>();
 
   // Scratch, sized once.
   std::array<float, kImuFloats> imu_root{};    // [a^r, o^r]
   std::array<float, kImuFloats> imu_camera{};  // [a^c, o^c]
   std::array<float, 240> input{};              // the largest net input (rnn6)
   std::array<float, 144> output{};             // the largest net output (rnn7)
-  std::array<Vec3f, kNumBodyJoints> j3dr_v{};
-  std::array<Mat3f, kNumJoints> root_G{};      // rnn7 globals, root frame
-  std::array<Mat3f, kNumJoints> global{};      // mesh FK globals, camera frame
-  std::array<Vec3f, kNumJoints> bone_joints{};
+  std::array<Vec3f, kNumBodyJoints> j3dr_v = math::zero_vectors<kNumBodyJoints>();
+  std::array<Mat3f, kNumJoints> root_G = math::identity_matrices<kNumJoints>();      // rnn7 globals, root frame
+  std::array<Mat3f, kNumJoints> global = math::identity_matrices<kNumJoints>();      // mesh FK globals, camera frame
+  std::array<Vec3f, kNumJoints> bone_joints = math::zero_vectors<kNumJoints>();
   Landmarks synthetic{};
 };
 

@@ -4,6 +4,7 @@
 #include <cstring>
 
 #include "robustcap/base/error.h"
+#include "robustcap/math/filled.h"
 
 namespace robustcap::live {
 namespace {
@@ -71,8 +72,8 @@ struct LiveEngine::Subject {
   fusion::FrameOptions frame_options;
   fusion::Estimate estimate;
   std::array<bool, body::kNumImus> seen{};  // an IMU reading has arrived (absent ones are held)
-  std::array<Mat3f, body::kNumImus> scratch_R{};
-  std::array<Vec3f, body::kNumImus> scratch_acc{};
+  std::array<Mat3f, body::kNumImus> scratch_R = math::identity_matrices<body::kNumImus>();
+  std::array<Vec3f, body::kNumImus> scratch_acc = math::zero_vectors<body::kNumImus>();
   Mat3f camera_R_model = Mat3f::Identity();
   std::uint64_t frames = 0;
   Subject(const fusion::MethodWeights& w, const body::BodyModel& b, const fusion::EstimatorOptions& o)

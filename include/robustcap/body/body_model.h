@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "robustcap/body/skeleton.h"
+#include "robustcap/math/filled.h"
 #include "robustcap/math/rotation.h"
 
 namespace robustcap::body {
@@ -78,8 +79,8 @@ class BodyModel {
 
  private:
   std::string name_;
-  std::array<Vec3f, kNumJoints> rest_joints_{};
-  std::array<Vec3f, kNumJoints> bones_{};
+  std::array<Vec3f, kNumJoints> rest_joints_ = math::zero_vectors<kNumJoints>();
+  std::array<Vec3f, kNumJoints> bones_ = math::zero_vectors<kNumJoints>();
   Vec3f pelvis_offset_ = Vec3f::Zero();
   std::vector<Vec3f> rest_vertices_;
   std::vector<float> skin_weights_;

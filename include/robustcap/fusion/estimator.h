@@ -15,6 +15,7 @@
 #include "robustcap/body/skeleton.h"
 #include "robustcap/fusion/estimator_options.h"
 #include "robustcap/fusion/method_weights.h"
+#include "robustcap/math/filled.h"
 #include "robustcap/math/rotation.h"
 
 namespace robustcap::fusion {
@@ -31,9 +32,9 @@ struct SensorFrame {
   // detector's visibility in [0, 1].
   std::array<std::array<float, 3>, body::kNumLandmarks> kp2d{};
   // Free accelerations (gravity removed), m/s^2, in IMU order (root IMU last).
-  std::array<Vec3f, body::kNumImus> acc_camera{};
+  std::array<Vec3f, body::kNumImus> acc_camera = math::zero_vectors<body::kNumImus>();
   // camera_R_bone of the bone carrying each IMU.
-  std::array<Mat3f, body::kNumImus> R_camera_bone{};
+  std::array<Mat3f, body::kNumImus> R_camera_bone = math::identity_matrices<body::kNumImus>();
 };
 
 // Per-call flags of spec §5.3.
@@ -74,31 +75,31 @@ struct Branches {
 // can compare every stage. Fixed-size: filling it never allocates.
 struct Estimate {
   // Output (spec §5.4 step 20).
-  std::array<Mat3f, body::kNumJoints> local_rotations{};  // joint 0: camera_R_root
+  std::array<Mat3f, body::kNumJoints> local_rotations = math::identity_matrices<body::kNumJoints>();  // joint 0: camera_R_root
   Vec3f p_camera_root = Vec3f::Zero();                     // root (pelvis joint) position, metres
   double confidence = 0;                                   // mean landmark confidence c
   std::array<float, kNumFeet> contact{};                   // sigmoid(rnn8): left, right foot
   Branches branches;
 
   // Intermediates (valid when the corresponding stage ran this frame; see `branches`).
-  std::array<Vec3f, kNumBodyJoints> j3dr_i{};    // rnn2: joints 1..23 root-relative, root frame
+  std::array<Vec3f, kNumBodyJoints> j3dr_i = math::zero_vectors<kNumBodyJoints>();    // rnn2: joints 1..23 root-relative, root frame
   Vec3f vr = Vec3f::Zero();                      // rnn3: root velocity / 3, root frame
-  std::array<Vec3f, kNumBodyJoints> j3dc{};      // rnn4 on real keypoints, camera frame (visual)
+  std::array<Vec3f, kNumBodyJoints> j3dc = math::zero_vectors<kNumBodyJoints>();      // rnn4 on real keypoints, camera frame (visual)
   bool has_pc = false;
   Vec3f pc = Vec3f::Zero();                      // last rnn6 output on real data, camera frame
   double k_lerp = 0;                             // lerp weight (lerp regime)
-  std::array<Vec3f, kNumBodyJoints> j3dr{};      // fused joints fed to rnn7/rnn8, root frame
+  std::array<Vec3f, kNumBodyJoints> j3dr = math::zero_vectors<kNumBodyJoints>();      // fused joints fed to rnn7/rnn8, root frame
   std::array<float, body::kNumJoints * 6> poseg6d{};  // rnn7: 24 x 6D global rotations, root frame
-  std::array<Vec3f, kNumFeet> pfoot{};           // camera-frame root-relative foot positions
+  std::array<Vec3f, kNumFeet> pfoot = math::zero_vectors<kNumFeet>();           // camera-frame root-relative foot positions
   Vec3f disp = Vec3f::Zero();                    // root displacement (step 12)
   Vec3f tran_disp = Vec3f::Zero();               // root after step 12
   Vec3f tran_blend = Vec3f::Zero();              // after step 13
   Vec3f tran_floor = Vec3f::Zero();              // after step 14
   Vec3f tran_override = Vec3f::Zero();           // after step 15
   Vec3f tran_reproj = Vec3f::Zero();             // after step 18 (= p_camera_root)
-  std::array<Vec3f, body::kNumLandmarks> m33{};  // synthetic landmarks used this frame, camera frame
-  std::array<Vec3f, body::kNumJoints> jw{};      // joints of the mesh FK of (pose, root), camera frame
-  std::array<Vec3f, kNumBodyJoints> upd_rnn4_out{};  // rnn4 output of the vision updater
+  std::array<Vec3f, body::kNumLandmarks> m33 = math::zero_vectors<body::kNumLandmarks>();  // synthetic landmarks used this frame, camera frame
+  std::array<Vec3f, body::kNumJoints> jw = math::zero_vectors<body::kNumJoints>();      // joints of the mesh FK of (pose, root), camera frame
+  std::array<Vec3f, kNumBodyJoints> upd_rnn4_out = math::zero_vectors<kNumBodyJoints>();  // rnn4 output of the vision updater
   int floor_len = 0;                             // floor samples after the frame
   std::array<int, kNumNets> ncalls{};            // steps of each network this frame, by Net index
 };

@@ -28,6 +28,7 @@
 
 #include "robustcap/base/status.h"
 #include "robustcap/body/skeleton.h"
+#include "robustcap/math/filled.h"
 #include "robustcap/math/rotation.h"
 
 namespace robustcap::live {
@@ -52,18 +53,11 @@ Mat3f model_R_sensor_axes_aligned();
 Mat3f sensor_R_camera_axes_aligned();
 
 // One reading of all six IMUs, as a sensor reports it (before calibration).
-// One value in every IMU's slot.
-template <typename T>
-std::array<T, body::kNumImus> filled(const T& value) {
-  std::array<T, body::kNumImus> a;
-  a.fill(value);
-  return a;
-}
 
 struct RawImuFrame {
   // (Eigen's default constructor leaves values unset, so `{}` would not zero these: fill explicitly.)
-  std::array<Vec4f, body::kNumImus> inertial_q_sensor = filled(Vec4f(1.0f, 0.0f, 0.0f, 0.0f));  // unit quaternion (w, x, y, z), sensor -> inertial
-  std::array<Vec3f, body::kNumImus> acc_inertial = filled(Vec3f(Vec3f::Zero()));  // free acceleration (gravity removed), m/s^2
+  std::array<Vec4f, body::kNumImus> inertial_q_sensor = math::filled<body::kNumImus>(Vec4f(1.0f, 0.0f, 0.0f, 0.0f));  // unit quaternion (w, x, y, z), sensor -> inertial
+  std::array<Vec3f, body::kNumImus> acc_inertial = math::zero_vectors<body::kNumImus>();  // free acceleration (gravity removed), m/s^2
   std::array<bool, body::kNumImus> present{};             // false: this IMU sent nothing for this tick
 };
 
@@ -105,8 +99,8 @@ HoldStats summarize_hold(std::span<const RawImuFrame> frames, int imu);
 struct Calibration {
   Mat3f model_R_inertial = Mat3f::Identity();   // R_MI
   Mat3f camera_R_inertial = Mat3f::Identity();  // R_CI
-  std::array<Mat3f, body::kNumImus> sensor_R_bone = filled(Mat3f(Mat3f::Identity()));  // R_SB per IMU
-  std::array<Vec3f, body::kNumImus> acc_offset_camera = filled(Vec3f(Vec3f::Zero()));  // Eq. 5 offsets, camera frame, m/s^2
+  std::array<Mat3f, body::kNumImus> sensor_R_bone = math::identity_matrices<body::kNumImus>();  // R_SB per IMU
+  std::array<Vec3f, body::kNumImus> acc_offset_camera = math::zero_vectors<body::kNumImus>();  // Eq. 5 offsets, camera frame, m/s^2
   bool subtract_acc_offset = false;            // whether apply() subtracts acc_offset_camera
   HoldPose pose = HoldPose::kTPose;            // the pose the bone step used
   std::array<double, body::kNumImus> residual_deg{};  // RMS angle of each IMU's bone hold from its mean

@@ -21,6 +21,7 @@
 #include "robustcap/fusion/method_weights.h"
 #include "robustcap/live/calibration.h"
 #include "robustcap/live/packets.h"
+#include "robustcap/math/filled.h"
 
 namespace robustcap::live {
 
@@ -38,7 +39,7 @@ struct PoseFrame {
   std::uint32_t sequence = 0;   // sequence number of the IMU packet that produced it
   std::int64_t t_ns = 0;        // its timestamp
   std::uint64_t frame = 0;      // the subject's frame counter (0 = first frame)
-  std::array<Mat3f, body::kNumJoints> local_rotations{};  // joint 0: camera_R_root
+  std::array<Mat3f, body::kNumJoints> local_rotations = math::identity_matrices<body::kNumJoints>();  // joint 0: camera_R_root
   Vec3f p_camera_root = Vec3f::Zero();                     // metres
   float confidence = 0;                                    // mean landmark confidence
   std::array<float, 2> contact{};                          // left, right foot

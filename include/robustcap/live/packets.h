@@ -39,6 +39,7 @@
 #include "robustcap/base/status.h"
 #include "robustcap/body/skeleton.h"
 #include "robustcap/live/calibration.h"
+#include "robustcap/math/filled.h"
 
 namespace robustcap::live {
 
@@ -55,8 +56,8 @@ inline constexpr std::size_t kBinarySessionBytes = kBinaryHeaderBytes + 9 * 4;  
 struct ImuPacket {
   ImuFrameKind kind = ImuFrameKind::kCamera;
   std::array<bool, body::kNumImus> present{};
-  std::array<Mat3f, body::kNumImus> camera_R_bone{};  // kCamera
-  std::array<Vec3f, body::kNumImus> acc_camera{};     // kCamera, m/s^2
+  std::array<Mat3f, body::kNumImus> camera_R_bone = math::identity_matrices<body::kNumImus>();  // kCamera
+  std::array<Vec3f, body::kNumImus> acc_camera = math::zero_vectors<body::kNumImus>();  // kCamera, m/s^2
   RawImuFrame raw;                                    // kInertial (raw.present mirrors `present`)
 };
 
