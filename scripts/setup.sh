@@ -16,6 +16,7 @@ packages=(
   libcivetweb-dev ffmpeg chromium
   assimp-utils
   nodejs
+  clang libclang-rt-14-dev
 )
 
 missing=()

@@ -277,6 +277,10 @@ AsfSkeleton parse_asf(std::string_view text, std::string_view name) {
           } else if (bkey == "limits") {
             // Gather numbers (parentheses stripped) from this and the following lines until every
             // dof has its pair.
+            if (bone.dofs.empty()) {
+              throw Error(ErrorKind::kFormat, where(name, b.number) + ": " + bone_label +
+                                                  ": 'limits' before a 'dof' line (one limit pair per dof)");
+            }
             std::vector<double> numbers;
             const std::size_t wanted = 2 * bone.dofs.size();
             bool first = true;

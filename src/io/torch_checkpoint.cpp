@@ -375,8 +375,12 @@ PyObjectPtr PyObject::get(std::string_view key) const {
 }
 
 PyObjectPtr read_torch_file(const std::filesystem::path& path) {
-  const std::string name = path.string();
   const auto bytes = detail::read_file_bytes(path);
+  return parse_torch_file(bytes, path.string());
+}
+
+PyObjectPtr parse_torch_file(std::span<const std::uint8_t> bytes, std::string_view name_view) {
+  const std::string name(name_view);
   if (!is_zip(bytes)) {
     if (bytes.size() >= 2 && bytes[0] == 0x80) {
       throw Error(ErrorKind::kUnsupported, name + ": legacy (pre-1.6, non-zip) torch.save format is not supported; "

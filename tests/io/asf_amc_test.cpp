@@ -102,6 +102,8 @@ INSTANTIATE_TEST_SUITE_P(
                    "unknown keyword 'lenght' in bone 'ltibia'"},
         BrokenCase{"asf_non_numeric.asf", ErrorKind::kFormat, "asf_non_numeric.asf:32:", "got 'seven'"},
         BrokenCase{"asf_truncated.asf", ErrorKind::kFormat, "asf_truncated.asf:", "truncated"},
+        BrokenCase{"asf_limits_before_dof.asf", ErrorKind::kFormat, "asf_limits_before_dof.asf:43:",
+                   "bone 'lowerback': 'limits' before a 'dof' line"},
         BrokenCase{"amc_wrong_count.amc", ErrorKind::kFormat, "amc_wrong_count.amc:12:",
                    "bone 'ltibia': expected 1 values, got 2"},
         BrokenCase{"amc_unknown_bone.amc", ErrorKind::kFormat, "amc_unknown_bone.amc:12:", "unknown bone 'lknee'"},

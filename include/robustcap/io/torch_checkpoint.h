@@ -10,7 +10,9 @@
 #include <cstdint>
 #include <filesystem>
 #include <memory>
+#include <span>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <variant>
 #include <vector>
@@ -57,6 +59,8 @@ struct PyObject {
 
 // Throws robustcap::Error naming the file and, for pickle errors, the opcode and offset.
 PyObjectPtr read_torch_file(const std::filesystem::path& path);
+// The same from the bytes of a file; `name` is used in error messages.
+PyObjectPtr parse_torch_file(std::span<const std::uint8_t> bytes, std::string_view name);
 // A state dict (dict or OrderedDict of name -> tensor; nested {"state_dict": ...} also accepted),
 // every tensor converted to float32.
 TensorMap read_torch_state_dict(const std::filesystem::path& path);
