@@ -1,6 +1,7 @@
 // The server in-process on loopback: a flood of malformed, oversized and non-finite packets mixed
-// with a valid stream loses no valid frame and leaves the server running; packet parsing by
-// encoding; the engine holds keypoints and dropped-out IMUs; subjects are independent.
+// with a valid stream loses no valid frame and leaves the server running; the per-packet path
+// allocates nothing; packet parsing by encoding; the engine holds keypoints and dropped-out IMUs;
+// subjects are independent.
 #include "robustcap/live/server.h"
 
 #include <arpa/inet.h>
@@ -21,6 +22,9 @@
 #include "robustcap/live/packets.h"
 #include "robustcap/live/simulated_rig.h"
 #include "robustcap/synth/procedural_motion.h"
+#include "support/alloc_counter.h"
+// The counting operator new of live_tests (once per test executable).
+#include "support/alloc_counter_replacement.h"
 
 namespace robustcap::live {
 namespace {
@@ -164,6 +168,46 @@ TEST(Engine, HoldsKeypointsAndDroppedImusAndKeepsSubjectsApart) {
   inertial.imu.raw.present.fill(true);
   for (auto& q : inertial.imu.raw.inertial_q_sensor) q = Vec4f(1, 0, 0, 0);
   EXPECT_EQ(engine.handle(inertial, out, r).kind(), ErrorKind::kUsage);  // no calibration
+}
+
+// Parse, engine and outputs (VMC on) for binary packets, with a rejected packet now and then:
+// nothing allocates once the first frames have run.
+TEST(Server, BinaryPacketPathAllocatesNothingAfterTheFirstFrames) {
+  const int frames = 40, warm_up = 5;
+  const auto seq = walk(frames);
+  ServerOptions so;
+  so.udp_port = -1;
+  so.http_port = -1;
+  so.unity_port = -1;
+  so.vmc_target = "127.0.0.1:39539";  // UDP: sent whether or not anything listens
+  so.quiet = true;
+  Server server(weights(), model(), std::nullopt, EngineOptions{}, so);
+  server.start();
+  std::vector<std::uint8_t> buf(1024);
+  const auto submit = [&](std::size_t n) { return server.submit(std::span(buf.data(), n), Transport::kUdp); };
+  Packet session;
+  session.camera_R_model = seq.camera.camera_R_world;
+  ASSERT_TRUE(submit(encode_session_binary(session, buf)).ok());
+  std::optional<test::AllocationCounter> counter;
+  int rejected = 0;
+  for (int t = 0; t < frames; ++t) {
+    if (t == warm_up) counter.emplace();
+    Packet p = imu_packet(seq, t);
+    p.type = PacketType::kKeypoints;
+    ASSERT_TRUE(submit(encode_keypoints_binary(p, buf)).ok()) << "frame " << t;
+    p.type = PacketType::kImu;
+    if (t % 7 == 3) {  // a NaN acceleration: rejected with a message, then the good packet
+      Packet bad = p;
+      bad.imu.acc_camera[2].x() = std::nanf("");
+      EXPECT_FALSE(submit(encode_imu_binary(bad, buf)).ok());
+      ++rejected;
+    }
+    ASSERT_TRUE(submit(encode_imu_binary(p, buf)).ok()) << "frame " << t;
+  }
+  ASSERT_TRUE(counter.has_value());
+  EXPECT_EQ(counter->allocations(), 0) << "allocations in " << frames - warm_up << " frames";
+  EXPECT_EQ(server.counters().poses.load(), static_cast<std::uint64_t>(frames));
+  EXPECT_EQ(server.counters().dropped_invalid.load(), static_cast<std::uint64_t>(rejected));
 }
 
 TEST(Server, FloodOfBadPacketsLosesNoValidFrame) {
