@@ -60,7 +60,9 @@ find_library(CIVETWEB_LIBRARY civetweb REQUIRED)
 add_library(robustcap_civetweb INTERFACE)
 target_include_directories(robustcap_civetweb SYSTEM INTERFACE ${CIVETWEB_INCLUDE_DIR})
 target_link_libraries(robustcap_civetweb INTERFACE ${CIVETWEB_LIBRARY} ${CMAKE_DL_LIBS})
-robustcap_add_layer(live DEPS eval PRIVATE_DEPS robustcap_civetweb)
+# JSON packets: simdjson's On-Demand parser, which allocates nothing once warm (Debian libsimdjson-dev).
+find_package(simdjson REQUIRED)
+robustcap_add_layer(live DEPS eval PRIVATE_DEPS robustcap_civetweb simdjson::simdjson)
 # three.js inside the eval report (cmake/RobustcapWebAssets.cmake).
 include(RobustcapWebAssets)
 # The live viewer page inside robustcap_live (cmake/RobustcapLiveAssets.cmake).

@@ -1,12 +1,16 @@
 #include "robustcap/live/packets.h"
 
+#include <algorithm>
 #include <bit>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 
-#include <nlohmann/json.hpp>
+#include <string_view>
+#include <vector>
+
+#include <simdjson.h>
 
 namespace robustcap::live {
 namespace {
@@ -149,108 +153,248 @@ void write_header(const Packet& p, PacketType type, std::uint8_t flags, std::uin
 }
 
 // ---- JSON ----
+//
+// simdjson's On-Demand parser, one per thread with its padded copy of the input, both sized for
+// 16 KB documents at the first JSON packet (the server's default packet limit) and grown to the next
+// power of two by a larger one: after that first packet, parsing allocates nothing.
+// One pass over the top-level object; fields may come in any order, unknown ones are skipped, and
+// what a field holds is checked only where the packet's type and frame make it count.
 
-using Json = nlohmann::json;
+namespace sj = simdjson::ondemand;
 
-// Reads a flat array of exactly n finite-or-not numbers (finiteness is checked by the callers).
-bool read_numbers(const Json& j, float* v, std::size_t n) noexcept {
-  if (!j.is_array() || j.size() != n) return false;
-  for (std::size_t k = 0; k < n; ++k) {
-    if (!j[k].is_number()) return false;
-    v[k] = static_cast<float>(j[k].get<double>());
-  }
-  return true;
+struct JsonScratch {
+  sj::parser parser;
+  std::vector<char> padded;
+};
+
+JsonScratch& json_scratch() {
+  thread_local JsonScratch scratch;
+  return scratch;
 }
-// A 3x3 given as [[3],[3],[3]] or as 9 numbers.
-bool read_matrix(const Json& j, Mat3f& R) noexcept {
-  float v[9];
-  if (j.is_array() && j.size() == 3) {
-    for (int r = 0; r < 3; ++r)
-      if (!read_numbers(j[r], v + 3 * r, 3)) return false;
-  } else if (!read_numbers(j, v, 9)) {
-    return false;
+
+// Exactly n numbers in a JSON array.
+bool read_numbers(sj::value v, float* out, std::size_t n) noexcept {
+  sj::array a;
+  if (v.get_array().get(a)) return false;
+  std::size_t k = 0;
+  for (auto element : a) {
+    double d;
+    if (k == n || element.get_double().get(d)) return false;
+    out[k++] = static_cast<float>(d);
   }
+  return k == n;
+}
+
+// A 3x3 given as [[3],[3],[3]] or as 9 numbers, into out[0..8] row-major.
+bool read_matrix(sj::value v, float* out) noexcept {
+  sj::array a;
+  if (v.get_array().get(a)) return false;
+  int rows = 0, flat = 0;
+  for (auto element : a) {
+    sj::value e;
+    sj::json_type type;
+    if (element.error() || element.get(e) || e.type().get(type)) return false;
+    if (type == sj::json_type::array) {
+      if (flat > 0 || rows == 3 || !read_numbers(e, out + 3 * rows, 3)) return false;
+      ++rows;
+    } else {
+      double d;
+      if (rows > 0 || flat == 9 || e.get_double().get(d)) return false;
+      out[flat++] = static_cast<float>(d);
+    }
+  }
+  return rows == 3 || flat == 9;
+}
+
+Mat3f to_matrix(const float (&v)[9]) noexcept {
+  Mat3f R;
   for (int k = 0; k < 9; ++k) R(k / 3, k % 3) = v[k];
-  return true;
+  return R;
 }
 
-template <typename T> bool read_integer(const Json& obj, const char* key, T& v) noexcept {
-  const auto it = obj.find(key);
-  if (it == obj.end()) return true;  // optional, keeps the default
-  if (!it->is_number_integer()) return false;
-  v = static_cast<T>(it->get<std::int64_t>());
-  return true;
+// One of the string-valued fields: absent, one of the expected words, or anything else.
+enum class Word : std::uint8_t { kAbsent, kImu, kKeypoints, kSession, kCamera, kInertial, kPlane, kNormalized, kOther };
+
+Word read_word(sj::value v) noexcept {
+  std::string_view text;
+  if (v.get_string().get(text)) return Word::kOther;
+  if (text == "imu") return Word::kImu;
+  if (text == "keypoints") return Word::kKeypoints;
+  if (text == "session") return Word::kSession;
+  if (text == "camera") return Word::kCamera;
+  if (text == "inertial") return Word::kInertial;
+  if (text == "plane") return Word::kPlane;
+  if (text == "normalized") return Word::kNormalized;
+  return Word::kOther;
+}
+
+// The six per-IMU entries of "R", "quat" or "acc": each null or `width` numbers (R: a 3x3).
+struct ImuEntries {
+  enum class Entry : std::uint8_t { kNull, kOk, kBad };
+  bool seen = false;
+  bool six = false;  // an array of exactly 6 entries
+  std::array<Entry, body::kNumImus> entry{};
+  std::array<std::array<float, 9>, body::kNumImus> values{};
+
+  void read(sj::value v, int width) noexcept {
+    seen = true;
+    sj::array a;
+    if (v.get_array().get(a)) return;
+    int i = 0;
+    for (auto element : a) {
+      sj::value e;
+      if (i == body::kNumImus || element.get(e)) return;
+      bool is_null = false;
+      if (e.is_null().get(is_null)) return;
+      if (is_null) {
+        entry[i] = Entry::kNull;
+      } else {
+        const bool ok = width == 9 ? read_matrix(e, values[i].data())
+                                   : read_numbers(e, values[i].data(), static_cast<std::size_t>(width));
+        entry[i] = ok ? Entry::kOk : Entry::kBad;
+      }
+      ++i;
+    }
+    six = i == body::kNumImus;
+  }
+};
+
+struct JsonFields {
+  Word type = Word::kAbsent;
+  bool type_is_string = false;
+  bool integers_ok = true;
+  std::int64_t subject = 0, sequence = 0, t_ns = 0;
+  Word frame = Word::kAbsent;
+  ImuEntries R, quat, acc;
+  bool landmarks_seen = false;
+  int landmark_count = 0, first_bad_landmark = -1;
+  Keypoints landmarks{};
+  Word space = Word::kAbsent;
+  bool K_seen = false, K_ok = false, size_seen = false, size_ok = false;
+  float K[9] = {}, image_size[2] = {};
+  bool camera_R_model_ok = false;
+  float camera_R_model[9] = {};
+};
+
+// Reads every top-level field; false on invalid JSON (syntax, or a top level that is not one object).
+bool read_fields(sj::document& doc, JsonFields& f) noexcept {
+  sj::object obj;
+  if (doc.get_object().get(obj)) return false;
+  for (auto field : obj) {
+    std::string_view key;
+    sj::value v;
+    if (field.error() || field.unescaped_key().get(key) || field.value().get(v)) return false;
+    auto integer = [&](std::int64_t& out) {
+      if (v.get_int64().get(out)) f.integers_ok = false;
+    };
+    if (key == "type") {
+      std::string_view text;
+      f.type_is_string = !v.get_string().get(text);
+      f.type = f.type_is_string ? read_word(v) : Word::kOther;
+    } else if (key == "subject") {
+      integer(f.subject);
+    } else if (key == "seq") {
+      integer(f.sequence);
+    } else if (key == "t_ns") {
+      integer(f.t_ns);
+    } else if (key == "frame") {
+      f.frame = read_word(v);
+    } else if (key == "R") {
+      f.R.read(v, 9);
+    } else if (key == "quat") {
+      f.quat.read(v, 4);
+    } else if (key == "acc") {
+      f.acc.read(v, 3);
+    } else if (key == "landmarks") {
+      f.landmarks_seen = true;
+      f.landmark_count = -1;
+      sj::array a;
+      if (v.get_array().get(a)) continue;
+      f.landmark_count = 0;
+      for (auto element : a) {
+        sj::value e;
+        if (element.get(e)) return false;
+        const int n = f.landmark_count++;
+        if (n < body::kNumLandmarks && !read_numbers(e, f.landmarks[n].data(), 3) && f.first_bad_landmark < 0)
+          f.first_bad_landmark = n;
+      }
+    } else if (key == "space") {
+      f.space = read_word(v);
+    } else if (key == "K") {
+      f.K_seen = true;
+      f.K_ok = read_matrix(v, f.K);
+    } else if (key == "image_size") {
+      f.size_seen = true;
+      f.size_ok = read_numbers(v, f.image_size, 2);
+    } else if (key == "camera_R_model") {
+      f.camera_R_model_ok = read_matrix(v, f.camera_R_model);
+    }
+  }
+  // Nothing may follow the object: current_location() fails (OUT_OF_BOUNDS) only at the end.
+  const char* rest = nullptr;
+  return doc.current_location().get(rest) != simdjson::SUCCESS;
 }
 
 Status parse_json(std::span<const std::uint8_t> b, Packet& out) noexcept {
-  const char* begin = reinterpret_cast<const char*>(b.data());
-  Json j;
-  try {
-    // allow_exceptions = false: a syntax error gives a discarded value; only allocation can throw.
-    j = Json::parse(begin, begin + b.size(), nullptr, false);
-  } catch (...) {
-    return Status::failure(ErrorKind::kFormat, "JSON packet: could not be parsed");
+  JsonScratch& scratch = json_scratch();
+  JsonFields f;
+  if (scratch.parser.capacity() < b.size() || scratch.padded.size() < b.size() + simdjson::SIMDJSON_PADDING) {
+    const std::size_t capacity = std::bit_ceil(std::max<std::size_t>(b.size(), 16384));
+    try {  // only growing the scratch can throw (std::bad_alloc)
+      scratch.padded.resize(capacity + simdjson::SIMDJSON_PADDING);
+    } catch (...) {
+      return Status::failure(ErrorKind::kFormat, "JSON packet: could not be parsed (out of memory)");
+    }
+    if (scratch.parser.allocate(capacity) != simdjson::SUCCESS)
+      return Status::failure(ErrorKind::kFormat, "JSON packet: could not be parsed (out of memory)");
   }
-  if (j.is_discarded() || !j.is_object()) return Status::failure(ErrorKind::kFormat, "JSON packet: expected an object");
-  const auto type_it = j.find("type");
-  if (type_it == j.end() || !type_it->is_string())
-    return Status::failure(ErrorKind::kFormat, "JSON packet: expected a \"type\" string");
-  const std::string& type = type_it->get_ref<const std::string&>();
-  std::uint16_t subject = 0;
-  std::uint32_t sequence = 0;
-  std::int64_t t_ns = 0;
-  if (!read_integer(j, "subject", subject) || !read_integer(j, "seq", sequence) || !read_integer(j, "t_ns", t_ns))
-    return Status::failure(ErrorKind::kFormat, "JSON packet: subject, seq and t_ns must be integers");
-  const auto sub_it = j.find("subject");
-  if (sub_it != j.end() && (sub_it->get<std::int64_t>() < 0 || sub_it->get<std::int64_t>() > 65535))
-    return Status::failure(ErrorKind::kValue, "JSON packet: subject: expected 0..65535");
-  if (type == "imu") {
-    const auto frame_it = j.find("frame");
-    const bool inertial = frame_it != j.end() && frame_it->is_string() && frame_it->get_ref<const std::string&>() == "inertial";
-    if (frame_it != j.end() && !inertial &&
-        !(frame_it->is_string() && frame_it->get_ref<const std::string&>() == "camera"))
+  std::memcpy(scratch.padded.data(), b.data(), b.size());
+  sj::document doc;
+  if (scratch.parser.iterate(scratch.padded.data(), b.size(), scratch.padded.size()).get(doc) || !read_fields(doc, f))
+    return Status::failure(ErrorKind::kFormat, "JSON packet: expected an object (one complete JSON document)");
+  if (!f.type_is_string) return Status::failure(ErrorKind::kFormat, "JSON packet: expected a \"type\" string");
+  if (!f.integers_ok) return Status::failure(ErrorKind::kFormat, "JSON packet: subject, seq and t_ns must be integers");
+  if (f.subject < 0 || f.subject > 65535) return Status::failure(ErrorKind::kValue, "JSON packet: subject: expected 0..65535");
+  if (f.type == Word::kImu) {
+    if (f.frame != Word::kAbsent && f.frame != Word::kCamera && f.frame != Word::kInertial)
       return Status::failure(ErrorKind::kFormat, "JSON IMU packet: frame: expected \"camera\" or \"inertial\"");
-    const auto rot_it = j.find(inertial ? "quat" : "R");
-    const auto acc_it = j.find("acc");
-    if (rot_it == j.end() || acc_it == j.end() || !rot_it->is_array() || !acc_it->is_array() ||
-        rot_it->size() != body::kNumImus || acc_it->size() != body::kNumImus)
+    const bool inertial = f.frame == Word::kInertial;
+    const ImuEntries& rot = inertial ? f.quat : f.R;
+    if (!rot.six || !f.acc.six)
       return Status::failure(ErrorKind::kFormat, "JSON IMU packet: expected \"%s\" and \"acc\" with 6 entries each",
                              inertial ? "quat" : "R");
     ImuPacket& imu = out.imu;
     imu.kind = inertial ? ImuFrameKind::kInertial : ImuFrameKind::kCamera;
     for (int i = 0; i < body::kNumImus; ++i) {
-      const Json& r = (*rot_it)[i];
-      const Json& a = (*acc_it)[i];
-      imu.present[i] = !r.is_null();
+      imu.present[i] = rot.entry[i] != ImuEntries::Entry::kNull;
       imu.raw.present[i] = imu.present[i];
       if (!imu.present[i]) continue;
-      bool ok;
+      if (rot.entry[i] != ImuEntries::Entry::kOk || f.acc.entry[i] != ImuEntries::Entry::kOk)
+        return Status::failure(ErrorKind::kFormat, "JSON IMU packet: imu %d: expected %s and 3 numbers", i,
+                               inertial ? "4 numbers (w,x,y,z)" : "a 3x3 matrix");
+      const float* r = rot.values[i].data();
+      const float* a = f.acc.values[i].data();
       if (inertial) {
-        ok = read_numbers(r, imu.raw.inertial_q_sensor[i].data(), 4) && read_numbers(a, imu.raw.acc_inertial[i].data(), 3);
+        imu.raw.inertial_q_sensor[i] = Vec4f(r[0], r[1], r[2], r[3]);
+        imu.raw.acc_inertial[i] = Vec3f(a[0], a[1], a[2]);
       } else {
-        ok = read_matrix(r, imu.camera_R_bone[i]) && read_numbers(a, imu.acc_camera[i].data(), 3);
+        for (int k = 0; k < 9; ++k) imu.camera_R_bone[i](k / 3, k % 3) = r[k];
+        imu.acc_camera[i] = Vec3f(a[0], a[1], a[2]);
       }
-      if (!ok) return Status::failure(ErrorKind::kFormat, "JSON IMU packet: imu %d: expected %s and 3 numbers", i,
-                                      inertial ? "4 numbers (w,x,y,z)" : "a 3x3 matrix");
     }
     if (Status s = check_imu(imu); !s) return s;
     out.type = PacketType::kImu;
-  } else if (type == "keypoints") {
-    const auto lm_it = j.find("landmarks");
-    if (lm_it == j.end() || !lm_it->is_array() || lm_it->size() != body::kNumLandmarks)
+  } else if (f.type == Word::kKeypoints) {
+    if (!f.landmarks_seen || f.landmark_count != body::kNumLandmarks)
       return Status::failure(ErrorKind::kFormat, "JSON keypoint packet: expected \"landmarks\" with 33 entries");
-    for (int n = 0; n < body::kNumLandmarks; ++n)
-      if (!read_numbers((*lm_it)[n], out.keypoints[n].data(), 3))
-        return Status::failure(ErrorKind::kFormat, "JSON keypoint packet: landmark %d: expected 3 numbers", n);
-    const auto space_it = j.find("space");
-    const bool normalized = space_it != j.end() && space_it->is_string() && space_it->get_ref<const std::string&>() == "normalized";
-    if (normalized) {
-      Mat3f K;
-      float size[2];
-      const auto K_it = j.find("K");
-      const auto size_it = j.find("image_size");
-      if (K_it == j.end() || size_it == j.end() || !read_matrix(*K_it, K) || !read_numbers(*size_it, size, 2))
+    if (f.first_bad_landmark >= 0)
+      return Status::failure(ErrorKind::kFormat, "JSON keypoint packet: landmark %d: expected 3 numbers", f.first_bad_landmark);
+    out.keypoints = f.landmarks;
+    if (f.space == Word::kNormalized) {
+      if (!f.K_seen || !f.size_seen || !f.K_ok || !f.size_ok)
         return Status::failure(ErrorKind::kFormat, "JSON keypoint packet: space \"normalized\" needs \"K\" (3x3) and \"image_size\" [w,h]");
+      const Mat3f K = to_matrix(f.K);
+      const float* size = f.image_size;
       if (!K.allFinite() || !(K(0, 0) > 0) || !(K(1, 1) > 0) || !(size[0] > 0) || !(size[1] > 0) || !std::isfinite(size[0]) ||
           !std::isfinite(size[1]))
         return Status::failure(ErrorKind::kValue, "JSON keypoint packet: K and image_size: expected positive focal lengths and size");
@@ -262,23 +406,23 @@ Status parse_json(std::span<const std::uint8_t> b, Packet& out) noexcept {
         lm[0] = x;
         lm[1] = y;
       }
-    } else if (space_it != j.end() && !(space_it->is_string() && space_it->get_ref<const std::string&>() == "plane")) {
+    } else if (f.space != Word::kAbsent && f.space != Word::kPlane) {
       return Status::failure(ErrorKind::kFormat, "JSON keypoint packet: space: expected \"plane\" or \"normalized\"");
     }
     if (Status s = check_keypoints(out.keypoints); !s) return s;
     out.type = PacketType::kKeypoints;
-  } else if (type == "session") {
-    const auto it = j.find("camera_R_model");
-    if (it == j.end() || !read_matrix(*it, out.camera_R_model))
+  } else if (f.type == Word::kSession) {
+    if (!f.camera_R_model_ok)
       return Status::failure(ErrorKind::kFormat, "JSON session packet: expected \"camera_R_model\" (3x3)");
+    out.camera_R_model = to_matrix(f.camera_R_model);
     if (Status s = check_session(out.camera_R_model); !s) return s;
     out.type = PacketType::kSession;
   } else {
     return Status::failure(ErrorKind::kFormat, "JSON packet: type: expected \"imu\", \"keypoints\" or \"session\"");
   }
-  out.subject = subject;
-  out.sequence = sequence;
-  out.t_ns = t_ns;
+  out.subject = static_cast<std::uint16_t>(f.subject);
+  out.sequence = static_cast<std::uint32_t>(f.sequence);
+  out.t_ns = f.t_ns;
   return {};
 }
 

@@ -105,9 +105,7 @@ void matvec_batch_portable(const PackedMatrix& w, const float* const* xs, int co
 // all 16 ymm registers, so the pair is explicit). Both do the same lane-wise float operations, so
 // the same bits as the portable path.
 typedef float V16 __attribute__((vector_size(64)));
-typedef int I16 __attribute__((vector_size(64)));
 typedef float V8 __attribute__((vector_size(32)));
-typedef int I8 __attribute__((vector_size(32)));
 
 struct Zmm16 {
   V16 v;
@@ -141,18 +139,33 @@ struct Ymm16 {
 // return value, so that no function outside the target-specific callers returns a vector.)
 static_assert(kBlockRows == 8 && kLanes == 16, "block_sums() is written for 8 x 16 blocks");
 
+// __builtin_shufflevector (GCC >= 12 and clang) with the lane lists of each step: LO picks lane j
+// of each group, HI lane j + w, from the concatenation of the two operands.
+#define ROBUSTCAP_Y_LO4 0, 1, 2, 3, 8, 9, 10, 11
+#define ROBUSTCAP_Y_HI4 4, 5, 6, 7, 12, 13, 14, 15
+#define ROBUSTCAP_Y_LO2 0, 1, 4, 5, 8, 9, 12, 13
+#define ROBUSTCAP_Y_HI2 2, 3, 6, 7, 10, 11, 14, 15
+#define ROBUSTCAP_Y_EVEN 0, 2, 4, 6, 8, 10, 12, 14
+#define ROBUSTCAP_Y_ODD 1, 3, 5, 7, 9, 11, 13, 15
+#define ROBUSTCAP_Z_LO8 0, 1, 2, 3, 4, 5, 6, 7, 16, 17, 18, 19, 20, 21, 22, 23
+#define ROBUSTCAP_Z_HI8 8, 9, 10, 11, 12, 13, 14, 15, 24, 25, 26, 27, 28, 29, 30, 31
+#define ROBUSTCAP_Z_LO4 0, 1, 2, 3, 8, 9, 10, 11, 16, 17, 18, 19, 24, 25, 26, 27
+#define ROBUSTCAP_Z_HI4 4, 5, 6, 7, 12, 13, 14, 15, 20, 21, 22, 23, 28, 29, 30, 31
+#define ROBUSTCAP_Z_LO2 0, 1, 4, 5, 8, 9, 12, 13, 16, 17, 20, 21, 24, 25, 28, 29
+#define ROBUSTCAP_Z_HI2 2, 3, 6, 7, 10, 11, 14, 15, 18, 19, 22, 23, 26, 27, 30, 31
+#define ROBUSTCAP_Z_EVEN 0, 2, 4, 6, 8, 10, 12, 14, 0, 2, 4, 6, 8, 10, 12, 14
+#define ROBUSTCAP_Z_ODD 1, 3, 5, 7, 9, 11, 13, 15, 1, 3, 5, 7, 9, 11, 13, 15
+#define ROBUSTCAP_PAIR_SUM(a, b, LO, HI) (__builtin_shufflevector(a, b, LO) + __builtin_shufflevector(a, b, HI))
+
 // The steps w = 4, 2, 1 on s[r] = 8 lanes of row r (after w = 8).
 __attribute__((always_inline)) inline void block_sums_8(const V8* s, float (&sums)[kLanes]) noexcept {
-  const I8 lo4{0, 1, 2, 3, 8, 9, 10, 11}, hi4{4, 5, 6, 7, 12, 13, 14, 15};
-  const V8 s01 = __builtin_shuffle(s[0], s[1], lo4) + __builtin_shuffle(s[0], s[1], hi4);
-  const V8 s23 = __builtin_shuffle(s[2], s[3], lo4) + __builtin_shuffle(s[2], s[3], hi4);
-  const V8 s45 = __builtin_shuffle(s[4], s[5], lo4) + __builtin_shuffle(s[4], s[5], hi4);
-  const V8 s67 = __builtin_shuffle(s[6], s[7], lo4) + __builtin_shuffle(s[6], s[7], hi4);
-  const I8 lo2{0, 1, 4, 5, 8, 9, 12, 13}, hi2{2, 3, 6, 7, 10, 11, 14, 15};
-  const V8 t0 = __builtin_shuffle(s01, s23, lo2) + __builtin_shuffle(s01, s23, hi2);
-  const V8 t1 = __builtin_shuffle(s45, s67, lo2) + __builtin_shuffle(s45, s67, hi2);
-  const I8 even{0, 2, 4, 6, 8, 10, 12, 14}, odd{1, 3, 5, 7, 9, 11, 13, 15};
-  const V8 u = __builtin_shuffle(t0, t1, even) + __builtin_shuffle(t0, t1, odd);
+  const V8 s01 = ROBUSTCAP_PAIR_SUM(s[0], s[1], ROBUSTCAP_Y_LO4, ROBUSTCAP_Y_HI4);
+  const V8 s23 = ROBUSTCAP_PAIR_SUM(s[2], s[3], ROBUSTCAP_Y_LO4, ROBUSTCAP_Y_HI4);
+  const V8 s45 = ROBUSTCAP_PAIR_SUM(s[4], s[5], ROBUSTCAP_Y_LO4, ROBUSTCAP_Y_HI4);
+  const V8 s67 = ROBUSTCAP_PAIR_SUM(s[6], s[7], ROBUSTCAP_Y_LO4, ROBUSTCAP_Y_HI4);
+  const V8 t0 = ROBUSTCAP_PAIR_SUM(s01, s23, ROBUSTCAP_Y_LO2, ROBUSTCAP_Y_HI2);
+  const V8 t1 = ROBUSTCAP_PAIR_SUM(s45, s67, ROBUSTCAP_Y_LO2, ROBUSTCAP_Y_HI2);
+  const V8 u = ROBUSTCAP_PAIR_SUM(t0, t1, ROBUSTCAP_Y_EVEN, ROBUSTCAP_Y_ODD);
   std::memcpy(sums, &u, sizeof(u));
 }
 
@@ -163,26 +176,18 @@ __attribute__((always_inline)) inline void block_sums(const Ymm16* acc, float (&
 }
 
 __attribute__((always_inline)) inline void block_sums(const Zmm16* acc, float (&sums)[kLanes]) noexcept {
-  const I16 lo8{0, 1, 2, 3, 4, 5, 6, 7, 16, 17, 18, 19, 20, 21, 22, 23};
-  const I16 hi8{8, 9, 10, 11, 12, 13, 14, 15, 24, 25, 26, 27, 28, 29, 30, 31};
   // w = 8: rows (2i, 2i + 1), 8 lanes each.
-  const V16 s01 = __builtin_shuffle(acc[0].v, acc[1].v, lo8) + __builtin_shuffle(acc[0].v, acc[1].v, hi8);
-  const V16 s23 = __builtin_shuffle(acc[2].v, acc[3].v, lo8) + __builtin_shuffle(acc[2].v, acc[3].v, hi8);
-  const V16 s45 = __builtin_shuffle(acc[4].v, acc[5].v, lo8) + __builtin_shuffle(acc[4].v, acc[5].v, hi8);
-  const V16 s67 = __builtin_shuffle(acc[6].v, acc[7].v, lo8) + __builtin_shuffle(acc[6].v, acc[7].v, hi8);
+  const V16 s01 = ROBUSTCAP_PAIR_SUM(acc[0].v, acc[1].v, ROBUSTCAP_Z_LO8, ROBUSTCAP_Z_HI8);
+  const V16 s23 = ROBUSTCAP_PAIR_SUM(acc[2].v, acc[3].v, ROBUSTCAP_Z_LO8, ROBUSTCAP_Z_HI8);
+  const V16 s45 = ROBUSTCAP_PAIR_SUM(acc[4].v, acc[5].v, ROBUSTCAP_Z_LO8, ROBUSTCAP_Z_HI8);
+  const V16 s67 = ROBUSTCAP_PAIR_SUM(acc[6].v, acc[7].v, ROBUSTCAP_Z_LO8, ROBUSTCAP_Z_HI8);
   // w = 4: rows 0-3 and 4-7, 4 lanes each.
-  const I16 lo4{0, 1, 2, 3, 8, 9, 10, 11, 16, 17, 18, 19, 24, 25, 26, 27};
-  const I16 hi4{4, 5, 6, 7, 12, 13, 14, 15, 20, 21, 22, 23, 28, 29, 30, 31};
-  const V16 t0 = __builtin_shuffle(s01, s23, lo4) + __builtin_shuffle(s01, s23, hi4);
-  const V16 t1 = __builtin_shuffle(s45, s67, lo4) + __builtin_shuffle(s45, s67, hi4);
+  const V16 t0 = ROBUSTCAP_PAIR_SUM(s01, s23, ROBUSTCAP_Z_LO4, ROBUSTCAP_Z_HI4);
+  const V16 t1 = ROBUSTCAP_PAIR_SUM(s45, s67, ROBUSTCAP_Z_LO4, ROBUSTCAP_Z_HI4);
   // w = 2: rows 0-7, 2 lanes each.
-  const I16 lo2{0, 1, 4, 5, 8, 9, 12, 13, 16, 17, 20, 21, 24, 25, 28, 29};
-  const I16 hi2{2, 3, 6, 7, 10, 11, 14, 15, 18, 19, 22, 23, 26, 27, 30, 31};
-  const V16 u = __builtin_shuffle(t0, t1, lo2) + __builtin_shuffle(t0, t1, hi2);
+  const V16 u = ROBUSTCAP_PAIR_SUM(t0, t1, ROBUSTCAP_Z_LO2, ROBUSTCAP_Z_HI2);
   // w = 1: one lane per row.
-  const I16 even{0, 2, 4, 6, 8, 10, 12, 14, 0, 2, 4, 6, 8, 10, 12, 14};
-  const I16 odd{1, 3, 5, 7, 9, 11, 13, 15, 1, 3, 5, 7, 9, 11, 13, 15};
-  const V16 v = __builtin_shuffle(u, even) + __builtin_shuffle(u, odd);
+  const V16 v = ROBUSTCAP_PAIR_SUM(u, u, ROBUSTCAP_Z_EVEN, ROBUSTCAP_Z_ODD);
   std::memcpy(sums, &v, sizeof(sums));
 }
 

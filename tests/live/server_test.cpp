@@ -14,6 +14,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <optional>
 #include <random>
 #include <thread>
 
@@ -170,11 +171,50 @@ TEST(Engine, HoldsKeypointsAndDroppedImusAndKeepsSubjectsApart) {
   EXPECT_EQ(engine.handle(inertial, out, r).kind(), ErrorKind::kUsage);  // no calibration
 }
 
-// Parse, engine and outputs (VMC on) for binary packets, with a rejected packet now and then:
-// nothing allocates once the first frames have run.
-TEST(Server, BinaryPacketPathAllocatesNothingAfterTheFirstFrames) {
+// Parse, engine and outputs (VMC on) for binary and for JSON packets (the capture page's), with a
+// rejected packet now and then: nothing allocates once the first frames have run.
+class ServerPacketPath : public ::testing::TestWithParam<bool> {};
+
+TEST_P(ServerPacketPath, AllocatesNothingAfterTheFirstFrames) {
+  const bool json = GetParam();
   const int frames = 40, warm_up = 5;
   const auto seq = walk(frames);
+  // Every packet encoded up front: the encoders of the JSON form allocate, the server must not.
+  std::vector<std::vector<std::uint8_t>> packets;
+  std::vector<bool> valid;
+  const auto add = [&](Packet p, bool ok) {
+    std::vector<std::uint8_t> b(1024);
+    std::string text;
+    switch (p.type) {
+      case PacketType::kImu: json ? void(text = encode_imu_json(p)) : b.resize(encode_imu_binary(p, b)); break;
+      case PacketType::kKeypoints: json ? void(text = encode_keypoints_json(p)) : b.resize(encode_keypoints_binary(p, b)); break;
+      default: json ? void(text = encode_session_json(p)) : b.resize(encode_session_binary(p, b)); break;
+    }
+    if (json) b.assign(text.begin(), text.end());
+    packets.push_back(std::move(b));
+    valid.push_back(ok);
+  };
+  Packet session;
+  session.type = PacketType::kSession;
+  session.camera_R_model = seq.camera.camera_R_world;
+  add(session, true);
+  std::vector<std::size_t> first_of_frame;
+  int rejected = 0;
+  for (int t = 0; t < frames; ++t) {
+    first_of_frame.push_back(packets.size());
+    Packet p = imu_packet(seq, t);
+    p.type = PacketType::kKeypoints;
+    add(p, true);
+    p.type = PacketType::kImu;
+    if (t % 7 == 3) {  // a scaled rotation: rejected (kValue), then the good packet
+      Packet bad = p;
+      bad.imu.camera_R_bone[2] *= 2.0f;
+      add(bad, false);
+      ++rejected;
+    }
+    add(p, true);
+  }
+
   ServerOptions so;
   so.udp_port = -1;
   so.http_port = -1;
@@ -183,32 +223,20 @@ TEST(Server, BinaryPacketPathAllocatesNothingAfterTheFirstFrames) {
   so.quiet = true;
   Server server(weights(), model(), std::nullopt, EngineOptions{}, so);
   server.start();
-  std::vector<std::uint8_t> buf(1024);
-  const auto submit = [&](std::size_t n) { return server.submit(std::span(buf.data(), n), Transport::kUdp); };
-  Packet session;
-  session.camera_R_model = seq.camera.camera_R_world;
-  ASSERT_TRUE(submit(encode_session_binary(session, buf)).ok());
   std::optional<test::AllocationCounter> counter;
-  int rejected = 0;
-  for (int t = 0; t < frames; ++t) {
-    if (t == warm_up) counter.emplace();
-    Packet p = imu_packet(seq, t);
-    p.type = PacketType::kKeypoints;
-    ASSERT_TRUE(submit(encode_keypoints_binary(p, buf)).ok()) << "frame " << t;
-    p.type = PacketType::kImu;
-    if (t % 7 == 3) {  // a NaN acceleration: rejected with a message, then the good packet
-      Packet bad = p;
-      bad.imu.acc_camera[2].x() = std::nanf("");
-      EXPECT_FALSE(submit(encode_imu_binary(bad, buf)).ok());
-      ++rejected;
-    }
-    ASSERT_TRUE(submit(encode_imu_binary(p, buf)).ok()) << "frame " << t;
+  for (std::size_t k = 0; k < packets.size(); ++k) {
+    if (k == first_of_frame[warm_up]) counter.emplace();
+    const Status st = server.submit(packets[k], json ? Transport::kWebSocket : Transport::kUdp);
+    ASSERT_EQ(st.ok(), valid[k]) << "packet " << k << ": " << st.message();
   }
   ASSERT_TRUE(counter.has_value());
   EXPECT_EQ(counter->allocations(), 0) << "allocations in " << frames - warm_up << " frames";
   EXPECT_EQ(server.counters().poses.load(), static_cast<std::uint64_t>(frames));
   EXPECT_EQ(server.counters().dropped_invalid.load(), static_cast<std::uint64_t>(rejected));
 }
+
+INSTANTIATE_TEST_SUITE_P(Encodings, ServerPacketPath, ::testing::Values(false, true),
+                         [](const auto& info) { return info.param ? "Json" : "Binary"; });
 
 TEST(Server, FloodOfBadPacketsLosesNoValidFrame) {
   const int frames = 90;

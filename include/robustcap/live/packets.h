@@ -63,8 +63,8 @@ struct ImuPacket {
 
 using Keypoints = std::array<std::array<float, 3>, body::kNumLandmarks>;  // x, y (z = 1 plane), visibility
 
-// One parsed packet. Fixed size: parsing into it never allocates (the JSON encoding excepted, whose
-// parser allocates its document; use the binary encoding where that matters).
+// One parsed packet. Fixed size: parsing into it allocates nothing (the JSON encoding: after the
+// first JSON packet on a thread, which sizes that thread's parser).
 struct Packet {
   PacketType type = PacketType::kImu;
   std::uint16_t subject = 0;
