@@ -89,7 +89,7 @@ struct LiveEngine::Subject {
 
 LiveEngine::LiveEngine(const fusion::MethodWeights& weights, const body::BodyModel& body,
                        std::optional<Calibration> calibration, EngineOptions options)
-    : weights_(&weights), body_(&body), calibration_(std::move(calibration)), options_(std::move(options)) {
+    : calibration_(std::move(calibration)), options_(std::move(options)) {
   options_.validate();
   subjects_.reserve(options_.max_subjects);
   for (int s = 0; s < options_.max_subjects; ++s) {

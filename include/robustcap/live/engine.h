@@ -78,9 +78,7 @@ class LiveEngine {
   std::uint64_t frames(int subject) const noexcept;
 
  private:
-  struct Subject;
-  const fusion::MethodWeights* weights_;
-  const body::BodyModel* body_;
+  struct Subject;  // holds its estimator, which holds the weights and the body
   std::optional<Calibration> calibration_;
   EngineOptions options_;
   std::vector<std::unique_ptr<Subject>> subjects_;
