@@ -1,10 +1,8 @@
 // `robustcap body` end to end: the built-in and a synthetic SMPL body pass their kinematics check;
 // bad input gives one error line and exit code 2.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
 
 #include <algorithm>
-#include <cstdio>
 #include <filesystem>
 #include <string>
 
@@ -18,17 +16,12 @@ namespace fs = std::filesystem;
 
 using robustcap::testing::contains;
 using robustcap::testing::run_cli;
+using robustcap::testing::TestDir;
 using Result = robustcap::testing::CliResult;
 
 class BodyCliTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("robustcap_body_cli_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  fs::path dir_;
+  TestDir dir_{"robustcap_body_cli"};
 };
 
 TEST_F(BodyCliTest, BuiltInBodyPrintsSkeletonSitesAndPasses) {

@@ -6,7 +6,6 @@
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <gmock/gmock.h>
@@ -14,7 +13,6 @@
 
 #include <atomic>
 #include <chrono>
-#include <cstdio>
 #include <filesystem>
 #include <functional>
 #include <random>
@@ -26,6 +24,8 @@
 #include "robustcap/live/calibration.h"
 #include "robustcap/live/packets.h"
 
+#include "cli_runner.h"
+
 namespace fs = std::filesystem;
 
 namespace robustcap::live {
@@ -35,23 +35,17 @@ using ::testing::HasSubstr;
 using ::testing::Not;
 using testing::angle_deg;
 using testing::Rig;
+using robustcap::testing::CliResult;
+using robustcap::testing::run_command;
 
 enum class Encoding { kBinary, kJson, kCameraFrame };
-
-struct CliRun {
-  int exit_code = -1;
-  std::string out;  // stdout
-};
 
 // What the simulated person holds while a step's prompt is up.
 using PoseForStep = std::function<RawImuFrame(int step, int frame, std::mt19937_64& rng)>;
 
 // Runs the CLI with `args` (--listen 127.0.0.1:0 added), reads its stdout line by line, and from the
 // "listening on" line on sends 60-Hz packets of PoseForStep for the step last announced ("step N/M").
-CliRun run_with_sender(const std::string& args, const PoseForStep& pose, Encoding encoding) {
-  const std::string command = "timeout 60 " + std::string(ROBUSTCAP_CLI) + " calibrate --listen 127.0.0.1:0 " + args;
-  FILE* pipe = ::popen(command.c_str(), "r");
-  if (!pipe) return {};
+CliResult run_with_sender(const std::string& args, const PoseForStep& pose, Encoding encoding) {
   std::atomic<int> port{0}, step{0};
   std::atomic<bool> stop{false};
   std::thread sender([&] {
@@ -90,31 +84,20 @@ CliRun run_with_sender(const std::string& args, const PoseForStep& pose, Encodin
     }
     ::close(fd);
   });
-  CliRun run;
-  char line[4096];
-  while (std::fgets(line, sizeof line, pipe)) {
-    const std::string text = line;
-    run.out += text;
+  const std::string command = "timeout 60 " + std::string(ROBUSTCAP_CLI) + " calibrate --listen 127.0.0.1:0 " + args;
+  const CliResult run = run_command(command, [&](const std::string& text) {
     if (const auto at = text.find("listening on udp 127.0.0.1:"); at != std::string::npos)
       port = std::stoi(text.substr(at + 27));
     if (text.rfind("step ", 0) == 0) step = std::stoi(text.substr(5));
-  }
+  });
   stop = true;
   sender.join();
-  const int status = ::pclose(pipe);
-  run.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   return run;
 }
 
-CliRun run_cli(const std::string& args) {
-  const std::string command = "timeout 30 " + std::string(ROBUSTCAP_CLI) + " calibrate " + args + " 2>&1";
-  FILE* pipe = ::popen(command.c_str(), "r");
-  CliRun run;
-  char buffer[4096];
-  while (std::fgets(buffer, sizeof buffer, pipe)) run.out += buffer;
-  const int status = ::pclose(pipe);
-  run.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return run;
+// `robustcap calibrate ARGS` with no sender, stdout and stderr together.
+CliResult run_calibrate(const std::string& args) {
+  return run_command("timeout 30 " + std::string(ROBUSTCAP_CLI) + " calibrate " + args + " 2>&1");
 }
 
 // The three holds of a person following the prompts; `moving_imu` >= 0 turns that IMU at 30 deg/s
@@ -135,11 +118,7 @@ PoseForStep person(const Rig& rig, HoldPose hold_pose, int moving_imu = -1) {
 
 class CalibrateCli : public ::testing::Test {
  protected:
-  fs::path dir_ = fs::temp_directory_path() /
-                  ("robustcap_calibrate_" + std::to_string(::getpid()) + "_" +
-                   ::testing::UnitTest::GetInstance()->current_test_info()->name());
-  void SetUp() override { fs::create_directories(dir_); }
-  void TearDown() override { fs::remove_all(dir_); }
+  robustcap::testing::TestDir dir_{"robustcap_calibrate"};
 };
 
 TEST_F(CalibrateCli, RecoversMountingOffsetsWithinOneDegree) {
@@ -148,16 +127,16 @@ TEST_F(CalibrateCli, RecoversMountingOffsetsWithinOneDegree) {
     std::mt19937_64 rng(hold_pose == HoldPose::kTPose ? 11 : 12);
     const Rig rig(rng);
     const fs::path out = dir_ / (std::string(name) + ".json");
-    const CliRun run = run_with_sender(
+    const CliResult run = run_with_sender(
         "--pose " + std::string(name) + " --countdown-s 0.4 --hold-s 1 --tries 2 -o " + out.string(),
         person(rig, hold_pose), encoding);
-    ASSERT_EQ(run.exit_code, 0) << run.out;
+    ASSERT_EQ(run.exit_code, 0) << run.output;
     for (const char* expected : {"step 1/3 (model-axes): hold IMU 0 (left_forearm)", "x forward, y left, z up",
                                  "step 2/3 (camera-axes): camera pose", "step 3/3 (body-pose)", "hold still (1.0 s)",
                                  "  1...", "ok: IMU 0 (left_forearm) spread", "per-IMU residuals", "wrote "})
-      EXPECT_THAT(run.out, HasSubstr(expected)) << name;
-    EXPECT_THAT(run.out, HasSubstr(hold_pose == HoldPose::kTPose ? "T-pose" : "N-pose"));
-    EXPECT_THAT(run.out, Not(HasSubstr("failed")));
+      EXPECT_THAT(run.output, HasSubstr(expected)) << name;
+    EXPECT_THAT(run.output, HasSubstr(hold_pose == HoldPose::kTPose ? "T-pose" : "N-pose"));
+    EXPECT_THAT(run.output, Not(HasSubstr("failed")));
     const Calibration c = load_calibration(out);
     EXPECT_EQ(c.pose, hold_pose);
     EXPECT_LT(angle_deg(c.model_R_inertial, rig.model_R_inertial), 1.0) << name;
@@ -175,35 +154,35 @@ TEST_F(CalibrateCli, ImuMovingInTheTPoseIsNamedRetriedAndFails) {
   const Rig rig(rng);
   const fs::path out = dir_ / "moved.json";
   const int moving = static_cast<int>(body::Imu::kRightLowerLeg);
-  const CliRun run = run_with_sender("--countdown-s 0.3 --hold-s 1 --tries 2 -o " + out.string(),
+  const CliResult run = run_with_sender("--countdown-s 0.3 --hold-s 1 --tries 2 -o " + out.string(),
                                      person(rig, HoldPose::kTPose, moving), Encoding::kBinary);
-  EXPECT_EQ(run.exit_code, 1) << run.out;
-  EXPECT_THAT(run.out, HasSubstr("ok: IMU 0 (left_forearm)"));  // steps 1 and 2 passed
-  EXPECT_THAT(run.out, HasSubstr("failed (try 1/2): t-pose hold: IMU 3 (right_lower_leg) moved"));
-  EXPECT_THAT(run.out, HasSubstr("expected at most 3.00 deg (hold still)"));
-  EXPECT_THAT(run.out, HasSubstr("retry: wear all six IMUs and stand in T-pose"));
-  EXPECT_THAT(run.out, HasSubstr("failed (try 2/2)"));
-  EXPECT_THAT(run.out, HasSubstr("calibration failed: step 3 (body-pose) failed 2 times"));
-  EXPECT_THAT(run.out, Not(HasSubstr("IMU 2 (left_lower_leg) moved")));  // only the moving one is named
+  EXPECT_EQ(run.exit_code, 1) << run.output;
+  EXPECT_THAT(run.output, HasSubstr("ok: IMU 0 (left_forearm)"));  // steps 1 and 2 passed
+  EXPECT_THAT(run.output, HasSubstr("failed (try 1/2): t-pose hold: IMU 3 (right_lower_leg) moved"));
+  EXPECT_THAT(run.output, HasSubstr("expected at most 3.00 deg (hold still)"));
+  EXPECT_THAT(run.output, HasSubstr("retry: wear all six IMUs and stand in T-pose"));
+  EXPECT_THAT(run.output, HasSubstr("failed (try 2/2)"));
+  EXPECT_THAT(run.output, HasSubstr("calibration failed: step 3 (body-pose) failed 2 times"));
+  EXPECT_THAT(run.output, Not(HasSubstr("IMU 2 (left_lower_leg) moved")));  // only the moving one is named
   EXPECT_FALSE(fs::exists(out));
 }
 
 TEST_F(CalibrateCli, CameraFramePacketsAreIgnoredAndTheHoldReportsNoReadings) {
   std::mt19937_64 rng(14);
   const Rig rig(rng);
-  const CliRun run = run_with_sender("--countdown-s 0.1 --hold-s 0.5 --tries 1 -o " + (dir_ / "c.json").string(),
+  const CliResult run = run_with_sender("--countdown-s 0.1 --hold-s 0.5 --tries 1 -o " + (dir_ / "c.json").string(),
                                      person(rig, HoldPose::kTPose), Encoding::kCameraFrame);
-  EXPECT_EQ(run.exit_code, 1) << run.out;
-  EXPECT_THAT(run.out, HasSubstr("ignoring IMU packets with camera-frame readings"));
-  EXPECT_THAT(run.out, HasSubstr("model-axes hold: 0 readings, expected at least 15"));
+  EXPECT_EQ(run.exit_code, 1) << run.output;
+  EXPECT_THAT(run.output, HasSubstr("ignoring IMU packets with camera-frame readings"));
+  EXPECT_THAT(run.output, HasSubstr("model-axes hold: 0 readings, expected at least 15"));
 }
 
 TEST_F(CalibrateCli, BadOptionsAreNamedWithExitCode2) {
   const std::string o = " -o " + (dir_ / "x.json").string();
   const auto expect = [&](const std::string& args, const std::string& text) {
-    const CliRun run = run_cli(args + o);
-    EXPECT_EQ(run.exit_code, 2) << args << "\n" << run.out;
-    EXPECT_THAT(run.out, HasSubstr(text)) << args;
+    const CliResult run = run_calibrate(args + o);
+    EXPECT_EQ(run.exit_code, 2) << args << "\n" << run.output;
+    EXPECT_THAT(run.output, HasSubstr(text)) << args;
   };
   expect("--listen 127.0.0.1", "--listen: expected HOST:PORT");
   expect("--listen 127.0.0.1:70000", "--listen: expected a port 0..65535");
@@ -213,11 +192,11 @@ TEST_F(CalibrateCli, BadOptionsAreNamedWithExitCode2) {
   expect("--listen 127.0.0.1:0 --tries 0", "tries: expected 1..100");
   expect("--listen 127.0.0.1:0 --reference-imu 7", "reference_imu: expected 0..5");
   expect("--listen 127.0.0.1:0 --skip-frame-poses", "--skip-frame-poses: expected an earlier calibration");
-  const CliRun help = run_cli("--help");
+  const CliResult help = run_calibrate("--help");
   EXPECT_EQ(help.exit_code, 0);
   for (const char* option : {"--listen", "--pose", "--hold-s", "--countdown-s", "--tries", "--output",
                              "--skip-frame-poses", "--frames-from", "Exit code"})
-    EXPECT_THAT(help.out, HasSubstr(option));
+    EXPECT_THAT(help.output, HasSubstr(option));
 }
 
 TEST_F(CalibrateCli, SkipFramePosesKeepsTheEarlierFramesAndRedoesTheBones) {
@@ -229,15 +208,15 @@ TEST_F(CalibrateCli, SkipFramePosesKeepsTheEarlierFramesAndRedoesTheBones) {
   earlier.camera_R_inertial = rig.camera_R_inertial;
   const fs::path from = dir_ / "earlier.json", out = dir_ / "new.json";
   save_calibration(from, earlier);
-  const CliRun run = run_with_sender("--skip-frame-poses --frames-from " + from.string() +
+  const CliResult run = run_with_sender("--skip-frame-poses --frames-from " + from.string() +
                                          " --countdown-s 0.2 --hold-s 1 -o " + out.string(),
                                      [&](int, int frame, std::mt19937_64& r) {
                                        return person(rig, HoldPose::kTPose)(3, frame, r);
                                      },
                                      Encoding::kBinary);
-  ASSERT_EQ(run.exit_code, 0) << run.out;
-  EXPECT_THAT(run.out, HasSubstr("step 1/1 (body-pose)"));
-  EXPECT_THAT(run.out, Not(HasSubstr("model-axes")));
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_THAT(run.output, HasSubstr("step 1/1 (body-pose)"));
+  EXPECT_THAT(run.output, Not(HasSubstr("model-axes")));
   const Calibration c = load_calibration(out);
   EXPECT_EQ(c.model_R_inertial, earlier.model_R_inertial);
   EXPECT_EQ(c.camera_R_inertial, earlier.camera_R_inertial);

@@ -4,32 +4,18 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <array>
-#include <cstdio>
 #include <filesystem>
 #include <regex>
 #include <string>
 
+#include "cli_runner.h"
+
 namespace {
 
-const std::string kCli = ROBUSTCAP_CLI;
 const std::string kCmu = ROBUSTCAP_SOURCE_DIR "/data/cmu/";
 
-struct Result {
-  int code = -1;
-  std::string output;
-};
-
-Result run(const std::string& args) {
-  Result r;
-  FILE* pipe = popen((kCli + " " + args + " 2>&1").c_str(), "r");
-  if (!pipe) return r;
-  std::array<char, 4096> buffer{};
-  while (std::fgets(buffer.data(), buffer.size(), pipe)) r.output += buffer.data();
-  const int status = pclose(pipe);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+using robustcap::testing::run_cli;
+using Result = robustcap::testing::CliResult;
 
 double field(const std::string& text, const std::string& key) {
   std::smatch m;
@@ -49,10 +35,10 @@ TEST_P(ConvertClip, ConvertsTo60FpsWithTheSourceDuration) {
   for (const char* ext : {".bvh", ".npz"}) {
     const std::string out = (std::filesystem::temp_directory_path() /
                              ("robustcap_cli_" + std::to_string(::getpid()) + "_" + c.file + ext)).string();
-    const Result conv = run("convert " + kCmu + c.file + " -o " + out + " --quiet");
-    ASSERT_EQ(conv.code, 0) << conv.output;
-    const Result info = run("info " + out);
-    ASSERT_EQ(info.code, 0) << info.output;
+    const Result conv = run_cli("convert " + kCmu + c.file + " -o " + out + " --quiet");
+    ASSERT_EQ(conv.exit_code, 0) << conv.output;
+    const Result info = run_cli("info " + out);
+    ASSERT_EQ(info.exit_code, 0) << info.output;
     std::filesystem::remove(out);
     EXPECT_DOUBLE_EQ(field(info.output, "fps"), 60.0) << info.output;
     const double source_duration = (c.source_frames - 1) / 120.0;
@@ -74,33 +60,34 @@ INSTANTIATE_TEST_SUITE_P(Cmu, ConvertClip,
 
 TEST(ConvertCli, KeepRestFrameKeepsIt) {
   const std::string out = (std::filesystem::temp_directory_path() / ("robustcap_cli_keep_" + std::to_string(::getpid()) + ".bvh")).string();
-  const Result conv = run("convert " + kCmu + "01_01.bvh -o " + out + " --keep-rest-frame --fps 120");
-  ASSERT_EQ(conv.code, 0) << conv.output;
-  const Result info = run("info " + out);
+  const Result conv = run_cli("convert " + kCmu + "01_01.bvh -o " + out + " --keep-rest-frame --fps 120");
+  ASSERT_EQ(conv.exit_code, 0) << conv.output;
+  const Result info = run_cli("info " + out);
   std::filesystem::remove(out);
   EXPECT_DOUBLE_EQ(field(info.output, "frames"), 2752) << info.output;
 }
 
 TEST(InfoCli, ListsEveryNpzArray) {
-  const Result info = run(std::string("info ") + ROBUSTCAP_TEST_DATA_DIR "/motion/amass_smplh_framerate.npz");
-  ASSERT_EQ(info.code, 0) << info.output;
+  const Result info = run_cli(std::string("info ") + ROBUSTCAP_TEST_DATA_DIR "/motion/amass_smplh_framerate.npz");
+  ASSERT_EQ(info.exit_code, 0) << info.output;
   EXPECT_NE(info.output.find("poses: <f4 [7,156]"), std::string::npos) << info.output;
   EXPECT_NE(info.output.find("expected_joints: <f8 [7,24,3]"), std::string::npos) << info.output;
   EXPECT_NE(info.output.find("layout: amass"), std::string::npos) << info.output;
 }
 
 TEST(ConvertCli, BadInputExitsTwoWithOneLine) {
-  const Result bad_unit = run("convert " + kCmu + "02_01.bvh -o /tmp/x.bvh --unit furlongs");
-  EXPECT_EQ(bad_unit.code, 2);
+  const Result bad_unit = run_cli("convert " + kCmu + "02_01.bvh -o /tmp/x.bvh --unit furlongs");
+  EXPECT_EQ(bad_unit.exit_code, 2);
   EXPECT_NE(bad_unit.output.find("furlongs"), std::string::npos) << bad_unit.output;
-  const Result broken = run(std::string("convert ") + ROBUSTCAP_TEST_DATA_DIR "/motion/broken/nan_value.bvh -o /tmp/x.bvh");
-  EXPECT_EQ(broken.code, 2);
+  const Result broken =
+      run_cli(std::string("convert ") + ROBUSTCAP_TEST_DATA_DIR "/motion/broken/nan_value.bvh -o /tmp/x.bvh");
+  EXPECT_EQ(broken.exit_code, 2);
   EXPECT_NE(broken.output.find("nan_value.bvh:34:"), std::string::npos) << broken.output;
   EXPECT_EQ(std::count(broken.output.begin(), broken.output.end(), '\n'), 1) << broken.output;
-  const Result unknown = run(std::string("convert ") + ROBUSTCAP_TEST_DATA_DIR "/motion/tiny.bvh -o /tmp/x.bvh");
-  EXPECT_EQ(unknown.code, 2);
+  const Result unknown = run_cli(std::string("convert ") + ROBUSTCAP_TEST_DATA_DIR "/motion/tiny.bvh -o /tmp/x.bvh");
+  EXPECT_EQ(unknown.exit_code, 2);
   EXPECT_NE(unknown.output.find("mappings tried"), std::string::npos) << unknown.output;
-  const Result help = run("convert --help");
+  const Result help = run_cli("convert --help");
   for (const char* option : {"--fps", "--unit", "--keep-rest-frame", "--body", "--asf", "--output"}) {
     EXPECT_NE(help.output.find(option), std::string::npos) << option;
   }

@@ -5,22 +5,20 @@
 // with robustcap's BVH reader (and assimp when installed) to the same motion turned Y-up; the report
 // renders in headless Chromium; bad options give one line and exit code 2.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
-#include <cstdlib>
 #include <filesystem>
-#include <fstream>
 #include <nlohmann/json.hpp>
-#include <sstream>
 #include <string>
 
 #include "robustcap/body/body_model.h"
 #include "robustcap/io/bvh.h"
 #include "robustcap/io/npy.h"
 #include "robustcap/motion/motion_file.h"
+
+#include "cli_runner.h"
 
 namespace fs = std::filesystem;
 
@@ -31,18 +29,13 @@ const fs::path kData = ROBUSTCAP_TEST_DATA_DIR;
 const fs::path kWeights = kData / "reference" / "w64" / "weights.pt";
 constexpr int kFrames = 240;  // 4 s at 60 fps: occlusions from frame 84, lost 132-151
 
-struct Result {
-  int code = -1;
-  std::string out;
-  std::string err;
-};
-
-std::string slurp(const fs::path& p) {
-  std::ifstream f(p, std::ios::binary);
-  std::stringstream s;
-  s << f.rdbuf();
-  return s.str();
-}
+using testing::have_browser;
+using testing::kNeedsBrowser;
+using testing::run_cli_split;
+using testing::run_command_split;
+using testing::slurp;
+using testing::web_check;
+using Result = testing::SplitResult;
 
 class DemoCli : public ::testing::Test {
  protected:
@@ -50,7 +43,7 @@ class DemoCli : public ::testing::Test {
   static void SetUpTestSuite() {
     root_ = fs::temp_directory_path() / ("robustcap_cli_demo_" + std::to_string(::getpid()));
     fs::create_directories(root_);
-    first_ = new Result(run_in(root_, demo_args(root_ / "out")));
+    first_ = new Result(run_cli_split(demo_args(root_ / "out"), root_));
   }
   static void TearDownTestSuite() {
     delete first_;
@@ -66,16 +59,11 @@ class DemoCli : public ::testing::Test {
     return "demo -o " + out.string() + " --weights " + kWeights.string() + " --frames " + std::to_string(kFrames) +
            (extra.empty() ? "" : " " + extra);
   }
-  static Result run_in(const fs::path& dir, const std::string& args) { return shell(dir, std::string(ROBUSTCAP_CLI) + " " + args); }
-  static Result shell(const fs::path& dir, const std::string& command) {
-    const fs::path out = dir / "stdout.txt", err = dir / "stderr.txt";
-    const int status = std::system((command + " >" + out.string() + " 2>" + err.string()).c_str());
-    return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, slurp(out), slurp(err)};
-  }
-  Result cli(const std::string& args) { return run_in(dir_, args); }
+  Result cli(const std::string& args) { return run_cli_split(args, dir_); }
+  Result shell(const std::string& command) { return run_command_split(command, dir_); }
   void expect_error(const std::string& args, const std::string& needle) {
     const Result r = cli(args);
-    EXPECT_EQ(r.code, 2) << args << "\n" << r.out << r.err;
+    EXPECT_EQ(r.exit_code, 2) << args << "\n" << r.out << r.err;
     EXPECT_NE(r.err.find(needle), std::string::npos) << args << "\nstderr: " << r.err;
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
   }
@@ -91,7 +79,7 @@ fs::path DemoCli::root_;
 Result* DemoCli::first_ = nullptr;
 
 TEST_F(DemoCli, RunsAndWritesEveryFileItNames) {
-  ASSERT_EQ(first().code, 0) << first().out << first().err;
+  ASSERT_EQ(first().exit_code, 0) << first().out << first().err;
   for (const char* f : {"result.npz", "result_imu_only.npz", "result.bvh", "sensors.npz", "metrics.json", "report.html"}) {
     EXPECT_TRUE(fs::is_regular_file(out() / f)) << f;
     EXPECT_NE(first().out.find(f), std::string::npos) << "the demo names " << f;
@@ -109,7 +97,7 @@ TEST_F(DemoCli, RunsAndWritesEveryFileItNames) {
 }
 
 TEST_F(DemoCli, ResultFollowsTheResultFileContract) {
-  ASSERT_EQ(first().code, 0) << first().err;
+  ASSERT_EQ(first().exit_code, 0) << first().err;
   const io::NpzFile r = io::read_npz(out() / "result.npz");
   for (const char* key : {"pose", "tran", "confidence", "contact"}) {
     ASSERT_TRUE(r.contains(key)) << key;
@@ -133,11 +121,13 @@ TEST_F(DemoCli, ResultFollowsTheResultFileContract) {
 TEST_F(DemoCli, ResultEqualsRunOnTheDemoSensors) {
   // The demo and `robustcap run` share the sensor-file path: run on the written sensors.npz must
   // reproduce result.npz bit for bit, and --no-vision result_imu_only.npz.
-  ASSERT_EQ(first().code, 0) << first().err;
+  ASSERT_EQ(first().exit_code, 0) << first().err;
   const std::string sensors = (out() / "sensors.npz").string();
-  ASSERT_EQ(cli("run " + sensors + " --weights " + kWeights.string() + " -q -o " + (dir_ / "run.npz").string()).code, 0);
+  ASSERT_EQ(cli("run " + sensors + " --weights " + kWeights.string() + " -q -o " + (dir_ / "run.npz").string())
+                .exit_code,
+            0);
   ASSERT_EQ(cli("run " + sensors + " --weights " + kWeights.string() + " -q --no-vision -o " + (dir_ / "imu.npz").string())
-                .code,
+                .exit_code,
             0);
   const io::NpzFile demo = io::read_npz(out() / "result.npz"), run = io::read_npz(dir_ / "run.npz");
   const io::NpzFile demo_imu = io::read_npz(out() / "result_imu_only.npz"), run_imu = io::read_npz(dir_ / "imu.npz");
@@ -151,11 +141,11 @@ TEST_F(DemoCli, ResultEqualsRunOnTheDemoSensors) {
 }
 
 TEST_F(DemoCli, MetricsEqualEvalOnTheWrittenFiles) {
-  ASSERT_EQ(first().code, 0) << first().err;
+  ASSERT_EQ(first().exit_code, 0) << first().err;
   const fs::path json = dir_ / "eval.json";
   ASSERT_EQ(cli("eval " + (out() / "result.npz").string() + " --truth " + (out() / "sensors.npz").string() + " --json " +
                 json.string())
-                .code,
+                .exit_code,
             0);
   const nlohmann::json demo = nlohmann::json::parse(slurp(out() / "metrics.json"))["sequences"][0];
   const nlohmann::json eval = nlohmann::json::parse(slurp(json))["sequences"][0];
@@ -169,7 +159,7 @@ TEST_F(DemoCli, MetricsEqualEvalOnTheWrittenFiles) {
 }
 
 TEST_F(DemoCli, AllThreeConfidenceRegimesOccur) {
-  ASSERT_EQ(first().code, 0) << first().err;
+  ASSERT_EQ(first().exit_code, 0) << first().err;
   const nlohmann::json j = nlohmann::json::parse(slurp(out() / "metrics.json"));
   const nlohmann::json& fused = j["sequences"][0]["regime_frames"];
   const nlohmann::json& imu = j["sequences"][1]["regime_frames"];
@@ -189,7 +179,7 @@ TEST_F(DemoCli, AllThreeConfidenceRegimesOccur) {
 }
 
 TEST_F(DemoCli, BvhReadsBackAsTheFusedMotionTurnedYUp) {
-  ASSERT_EQ(first().code, 0) << first().err;
+  ASSERT_EQ(first().exit_code, 0) << first().err;
   const io::BvhFile bvh = io::read_bvh(out() / "result.bvh");
   EXPECT_EQ(bvh.frames, kFrames);
   EXPECT_NEAR(bvh.fps(), 60.0, 1e-6);
@@ -216,31 +206,28 @@ TEST_F(DemoCli, BvhReadsBackAsTheFusedMotionTurnedYUp) {
 }
 
 TEST_F(DemoCli, BvhOpensInAssimp) {
-  ASSERT_EQ(first().code, 0) << first().err;
-  if (shell(dir_, "command -v assimp").code != 0) GTEST_SKIP() << "assimp (Debian assimp-utils) is not installed";
-  const Result r = shell(dir_, "assimp info " + (out() / "result.bvh").string());
-  EXPECT_EQ(r.code, 0) << r.out << r.err;
+  ASSERT_EQ(first().exit_code, 0) << first().err;
+  if (shell("command -v assimp").exit_code != 0) GTEST_SKIP() << "assimp (Debian assimp-utils) is not installed";
+  const Result r = shell("assimp info " + (out() / "result.bvh").string());
+  EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
   // assimp counts the 24 joints (+ end sites) as nodes and the motion as one animation.
   EXPECT_NE(r.out.find("Animations"), std::string::npos) << r.out;
 }
 
 TEST_F(DemoCli, ReportRendersInHeadlessChromium) {
-  ASSERT_EQ(first().code, 0) << first().err;
-  const fs::path source = ROBUSTCAP_SOURCE_DIR;
-  const fs::path script = source / "tests" / "web" / "report_check.mjs";
-  const fs::path playwright = source / "web" / "node_modules" / "playwright-core";
-  if (shell(dir_, "command -v node").code != 0 || !fs::exists("/usr/bin/chromium") || !fs::exists(playwright))
-    GTEST_SKIP() << "needs node, /usr/bin/chromium and web/node_modules (scripts/setup.sh)";
+  ASSERT_EQ(first().exit_code, 0) << first().err;
+  if (!have_browser()) GTEST_SKIP() << kNeedsBrowser;
   const fs::path png = dir_ / "report.png";
-  const Result r = shell(dir_, "node " + script.string() + " " + (out() / "report.html").string() + " " + png.string());
-  EXPECT_EQ(r.code, 0) << r.out << r.err;
+  const std::string html = (out() / "report.html").string();
+  const Result r = shell("node " + web_check("report_check.mjs").string() + " " + html + " " + png.string());
+  EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
   EXPECT_NE(r.out.find("report ok"), std::string::npos) << r.out << r.err;
 }
 
 TEST_F(DemoCli, SameSeedSameFilesOtherSeedOtherSensors) {
-  ASSERT_EQ(first().code, 0) << first().err;
-  ASSERT_EQ(cli(demo_args(dir_ / "again", "-q")).code, 0);
-  ASSERT_EQ(cli(demo_args(dir_ / "seed8", "-q --seed 8")).code, 0);
+  ASSERT_EQ(first().exit_code, 0) << first().err;
+  ASSERT_EQ(cli(demo_args(dir_ / "again", "-q")).exit_code, 0);
+  ASSERT_EQ(cli(demo_args(dir_ / "seed8", "-q --seed 8")).exit_code, 0);
   EXPECT_EQ(slurp(dir_ / "again" / "sensors.npz"), slurp(out() / "sensors.npz"));
   EXPECT_EQ(slurp(dir_ / "again" / "result.npz"), slurp(out() / "result.npz"));
   EXPECT_NE(slurp(dir_ / "seed8" / "sensors.npz"), slurp(out() / "sensors.npz"));
@@ -251,7 +238,7 @@ TEST_F(DemoCli, DataDirResolvesRelativePaths) {
   const std::string clip = (fs::path(ROBUSTCAP_SOURCE_DIR) / "data" / "cmu" / "131_03.bvh").string();
   const Result r = cli("demo -q -o " + (dir_ / "o").string() + " --data-dir " + kData.string() +
                        " --weights reference/w64/weights.pt --frames 60 --clip " + clip);
-  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(r.exit_code, 0) << r.err;
   EXPECT_TRUE(fs::is_regular_file(dir_ / "o" / "result.npz"));
   expect_error("demo -q -o " + (dir_ / "p").string() + " --data-dir " + kData.string() + " --frames 60 --clip " + clip,
                "default-small.safetensors: no such file");
@@ -270,7 +257,7 @@ TEST_F(DemoCli, BadOptionsAreNamed) {
 
 TEST_F(DemoCli, HelpExplainsEveryOption) {
   const Result r = cli("demo --help");
-  ASSERT_EQ(r.code, 0);
+  ASSERT_EQ(r.exit_code, 0);
   for (const char* o : {"--output", "--clip", "--weights", "--data-dir", "--seed", "--frames", "--quiet"})
     EXPECT_NE(r.out.find(o), std::string::npos) << o;
   const Result top = cli("--help");

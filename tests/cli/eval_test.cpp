@@ -2,15 +2,12 @@
 // NumPy (tests/fixtures/make_eval_fixtures.py), batch pairing, the outputs (JSON, SVG, HTML), the
 // HTML report in headless Chromium, and every malformed input (one line on stderr, exit code 2).
 #include <gtest/gtest.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
-#include <cstdlib>
 #include <filesystem>
-#include <fstream>
 #include <nlohmann/json.hpp>
-#include <sstream>
 #include <string>
+
+#include "cli_runner.h"
 
 namespace fs = std::filesystem;
 
@@ -19,46 +16,30 @@ namespace {
 
 const fs::path kEvalData = fs::path(ROBUSTCAP_TEST_DATA_DIR) / "eval";
 
-struct Result {
-  int code = -1;
-  std::string out;
-  std::string err;
-};
-
-std::string slurp(const fs::path& p) {
-  std::ifstream f(p, std::ios::binary);
-  std::stringstream s;
-  s << f.rdbuf();
-  return s.str();
-}
+using testing::have_browser;
+using testing::kNeedsBrowser;
+using testing::run_cli_split;
+using testing::run_command_split;
+using testing::slurp;
+using testing::TestDir;
+using testing::web_check;
+using Result = testing::SplitResult;
 
 class EvalCli : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("robustcap_cli_eval_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-
-  Result run(const std::string& command) {
-    const fs::path out = dir_ / "stdout.txt", err = dir_ / "stderr.txt";
-    const std::string cmd = command + " >" + out.string() + " 2>" + err.string();
-    const int status = std::system(cmd.c_str());
-    return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, slurp(out), slurp(err)};
-  }
-  Result cli(const std::string& args) { return run(std::string(ROBUSTCAP_CLI) + " eval " + args); }
+  Result run(const std::string& command) { return run_command_split(command, dir_); }
+  Result cli(const std::string& args) { return run_cli_split("eval " + args, dir_); }
   static std::string data(const std::string& rel) { return (kEvalData / rel).string(); }
 
   // An error run: exit code 2, exactly one line on stderr, containing `needle`.
   void expect_error(const std::string& args, const std::string& needle) {
     const Result r = cli(args);
-    EXPECT_EQ(r.code, 2) << args << "\n" << r.err;
+    EXPECT_EQ(r.exit_code, 2) << args << "\n" << r.err;
     EXPECT_NE(r.err.find(needle), std::string::npos) << args << "\nstderr: " << r.err;
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
   }
 
-  fs::path dir_;
+  TestDir dir_{"robustcap_cli_eval"};
 };
 
 void expect_metrics_match(const nlohmann::json& got, const nlohmann::json& want, const std::string& name) {
@@ -82,7 +63,7 @@ TEST_F(EvalCli, SingleSequenceMatchesNumpy) {
   const nlohmann::json want = nlohmann::json::parse(slurp(kEvalData / "expected.json"));
   const fs::path json = dir_ / "out.json";
   const Result r = cli(data("results/walk_a.npz") + " --truth " + data("sensors/walk_a.npz") + " --json " + json.string());
-  ASSERT_EQ(r.code, 0) << r.err;
+  ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.out.find("24 SMPL joints"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("walk_a"), std::string::npos);
   EXPECT_EQ(r.out.find("mean"), std::string::npos) << "one sequence has no mean row";
@@ -100,7 +81,7 @@ TEST_F(EvalCli, BatchPairsByNameAndAveragesUnweighted) {
   const nlohmann::json want = nlohmann::json::parse(slurp(kEvalData / "expected.json"));
   const fs::path json = dir_ / "out.json";
   const Result r = cli(data("results") + " --truth " + data("sensors") + " --json " + json.string());
-  ASSERT_EQ(r.code, 0) << r.err;
+  ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.out.find("walk_a"), std::string::npos);
   EXPECT_NE(r.out.find("walk_b"), std::string::npos);
   EXPECT_NE(r.out.find("mean"), std::string::npos);
@@ -118,9 +99,9 @@ TEST_F(EvalCli, IdenticalMotionGivesZeroErrors) {
   const fs::path json = dir_ / "out.json";
   const std::string make = "/usr/bin/python3 -c \"import numpy as np; s=np.load('" + data("sensors/walk_b.npz") +
                            "'); np.savez('" + (dir_ / "same.npz").string() + "', pose=s['gt_pose'], tran=s['gt_tran'])\"";
-  if (run(make).code != 0) GTEST_SKIP() << "/usr/bin/python3 with numpy is needed to build the input";
+  if (run(make).exit_code != 0) GTEST_SKIP() << "/usr/bin/python3 with numpy is needed to build the input";
   const Result r = cli((dir_ / "same.npz").string() + " --truth " + data("sensors/walk_b.npz") + " --json " + json.string());
-  ASSERT_EQ(r.code, 0) << r.err;
+  ASSERT_EQ(r.exit_code, 0) << r.err;
   const nlohmann::json m = nlohmann::json::parse(slurp(json))["sequences"][0];
   EXPECT_LT(m["mpjpe_m"].get<double>(), 1e-7);
   EXPECT_LT(m["pa_mpjpe_m"].get<double>(), 1e-6);
@@ -133,7 +114,7 @@ TEST_F(EvalCli, WritesSvgFilesAndOneSelfContainedReport) {
   const fs::path svg = dir_ / "svg", html = dir_ / "report.html";
   const Result r = cli(data("results") + " --truth " + data("sensors") + " --svg-dir " + svg.string() + " --report " +
                        html.string());
-  ASSERT_EQ(r.code, 0) << r.err;
+  ASSERT_EQ(r.exit_code, 0) << r.err;
   for (const char* f : {"summary_per_sequence.svg", "walk_a_error_over_time.svg", "walk_a_confidence_contact.svg",
                         "walk_b_per_joint_error.svg", "walk_b_translation_error_over_time.svg"}) {
     const std::string text = slurp(svg / f);
@@ -152,22 +133,18 @@ TEST_F(EvalCli, WritesSvgFilesAndOneSelfContainedReport) {
 }
 
 TEST_F(EvalCli, ReportRendersInHeadlessChromium) {
-  const fs::path source = ROBUSTCAP_SOURCE_DIR;
-  const fs::path script = source / "tests" / "web" / "report_check.mjs";
-  const fs::path playwright = source / "web" / "node_modules" / "playwright-core";
-  if (run("command -v node").code != 0 || !fs::exists("/usr/bin/chromium") || !fs::exists(playwright))
-    GTEST_SKIP() << "needs node, /usr/bin/chromium and web/node_modules (scripts/setup.sh)";
+  if (!have_browser()) GTEST_SKIP() << kNeedsBrowser;
   const fs::path html = dir_ / "report.html", png = dir_ / "report.png";
-  ASSERT_EQ(cli(data("results") + " --truth " + data("sensors") + " --report " + html.string()).code, 0);
-  const Result r = run("node " + script.string() + " " + html.string() + " " + png.string());
-  EXPECT_EQ(r.code, 0) << r.out << r.err;
+  ASSERT_EQ(cli(data("results") + " --truth " + data("sensors") + " --report " + html.string()).exit_code, 0);
+  const Result r = run("node " + web_check("report_check.mjs").string() + " " + html.string() + " " + png.string());
+  EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
   EXPECT_NE(r.out.find("report ok"), std::string::npos) << r.out << r.err;
   EXPECT_GT(fs::file_size(png), 10000u);
 }
 
 TEST_F(EvalCli, HelpExplainsEveryOption) {
-  const Result r = run(std::string(ROBUSTCAP_CLI) + " eval --help");
-  ASSERT_EQ(r.code, 0);
+  const Result r = cli("--help");
+  ASSERT_EQ(r.exit_code, 0);
   for (const char* o : {"--truth", "--body", "--regressor", "--json", "--report", "--svg-dir", "--dataset", "--data",
                         "--weights", "--no-translation"})
     EXPECT_NE(r.out.find(o), std::string::npos) << o;
@@ -236,7 +213,7 @@ class EvalDatasetCli : public EvalCli {
     const Result r = cli("--dataset " + dataset + " --data " + data("testsets/" + dir) + " --weights " +
                          (ref / "w64" / "weights.pt").string() + " --body " + (ref / "smpl_synth.npz").string() +
                          " --json " + json.string());
-    EXPECT_EQ(r.code, 0) << r.err;
+    EXPECT_EQ(r.exit_code, 0) << r.err;
     EXPECT_NE(r.out.find("online pass only"), std::string::npos) << r.out;
     return nlohmann::json::parse(slurp(json));
   }

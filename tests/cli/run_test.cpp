@@ -1,20 +1,18 @@
 // End-to-end: `robustcap run` and `robustcap import-weights` on the authors' reference vectors, and
 // every malformed-input case they reject (one line on stderr, exit code 2).
 #include <gtest/gtest.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <functional>
-#include <sstream>
 #include <string>
 
 #include "robustcap/io/npy.h"
 #include "robustcap/io/safetensors.h"
+
+#include "cli_runner.h"
 
 namespace fs = std::filesystem;
 
@@ -25,38 +23,14 @@ const fs::path kData = ROBUSTCAP_TEST_DATA_DIR;
 const fs::path kReference = kData / "reference" / "w64";
 const fs::path kBody = kData / "reference" / "smpl_synth.npz";
 
-struct Result {
-  int code = -1;
-  std::string err;
-  std::string out;
-};
+using testing::run_cli_split;
+using testing::slurp;
+using testing::TestDir;
+using Result = testing::SplitResult;
 
 class RunCommandCli : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("robustcap_cli_run_" + std::to_string(::getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-
-  Result cli(const std::string& args) {
-    const fs::path out = dir_ / "stdout.txt", err = dir_ / "stderr.txt";
-    const std::string cmd = std::string(ROBUSTCAP_CLI) + " " + args + " >" + out.string() + " 2>" + err.string();
-    const int status = std::system(cmd.c_str());
-    Result r;
-    r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-    r.out = slurp(out);
-    r.err = slurp(err);
-    return r;
-  }
-  static std::string slurp(const fs::path& p) {
-    std::ifstream f(p);
-    std::stringstream s;
-    s << f.rdbuf();
-    return s.str();
-  }
+  Result cli(const std::string& args) { return run_cli_split(args, dir_); }
   // The sensor file of a reference sequence (architecture.md contract), optionally edited.
   fs::path sensors(const std::string& sequence, const std::function<void(io::NpzFile&)>& edit = {}) {
     const io::NpzFile ref = io::read_npz(kReference / (sequence + ".npz"));
@@ -83,7 +57,7 @@ class RunCommandCli : public ::testing::Test {
     s.set(key, io::NpyArray::from_f32(s.at(key).shape, v));
   }
   void expect_error(const Result& r, const std::string& needle) {
-    EXPECT_EQ(r.code, 2) << r.err;
+    EXPECT_EQ(r.exit_code, 2) << r.err;
     EXPECT_NE(r.err.find(needle), std::string::npos) << r.err;
     EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << "not one line: " << r.err;
   }
@@ -108,13 +82,13 @@ class RunCommandCli : public ::testing::Test {
     for (std::size_t i = 0; i < rconf.size(); ++i) EXPECT_NEAR(rconf[i], gconf[i], 1e-6);
     return {pose, tran};
   }
-  fs::path dir_;
+  TestDir dir_{"robustcap_cli_run"};
 };
 
 TEST_F(RunCommandCli, RunReproducesReferenceOnEverySequence) {
   for (const char* seq : {"seq_a_first_frame", "seq_b_first_tran", "seq_c_long_occlusion", "seq_d_first_frame_occluded"}) {
     const Result r = cli(run_args(sensors(seq)));
-    ASSERT_EQ(r.code, 0) << r.err;
+    ASSERT_EQ(r.exit_code, 0) << r.err;
     EXPECT_NE(r.out.find("frames"), std::string::npos);
     const auto [pose, tran] = compare_result(seq);
     std::printf("[cli worst %s] pose=%.1e tran=%.1e\n", seq, pose, tran);
@@ -126,15 +100,15 @@ TEST_F(RunCommandCli, RunReproducesReferenceOnEverySequence) {
 TEST_F(RunCommandCli, ImportWeightsThenRunFromSafetensorsIsIdentical) {
   const fs::path st = dir_ / "w64.safetensors";
   const Result imp = cli("import-weights " + (kReference / "weights.pt").string() + " -o " + st.string());
-  ASSERT_EQ(imp.code, 0) << imp.err;
+  ASSERT_EQ(imp.exit_code, 0) << imp.err;
   const io::SafetensorsFile f = io::read_safetensors(st);
   EXPECT_EQ(f.metadata.at("source"), "weights.pt");
   for (const char* n : {"rnn2", "rnn3", "rnn4", "rnn6", "rnn7", "rnn8"}) EXPECT_EQ(f.metadata.at(std::string("width_") + n), "64");
   const fs::path s = sensors("seq_c_long_occlusion");
   const fs::path a = dir_ / "a.npz", b = dir_ / "b.npz";
-  ASSERT_EQ(cli(run_args(s, a)).code, 0);
+  ASSERT_EQ(cli(run_args(s, a)).exit_code, 0);
   const Result rb = cli("run " + s.string() + " --weights " + st.string() + " --body " + kBody.string() + " -o " + b.string());
-  ASSERT_EQ(rb.code, 0) << rb.err;
+  ASSERT_EQ(rb.exit_code, 0) << rb.err;
   const auto pa = io::read_npz(a).at("tran").to_f32(), pb = io::read_npz(b).at("tran").to_f32();
   EXPECT_EQ(pa, pb);
 }
@@ -165,7 +139,7 @@ TEST_F(RunCommandCli, RunWithWrongArchitectureWeightsListsProblems) {
 
 TEST_F(RunCommandCli, NoVisionRunsImuOnly) {
   const Result r = cli(run_args(sensors("seq_a_first_frame")) + " --no-vision --no-floor");
-  ASSERT_EQ(r.code, 0) << r.err;
+  ASSERT_EQ(r.exit_code, 0) << r.err;
   const auto conf = io::read_npz(dir_ / "result.npz").at("confidence").to_f32();
   for (float c : conf) ASSERT_EQ(c, 0.0f);
 }
@@ -173,7 +147,7 @@ TEST_F(RunCommandCli, NoVisionRunsImuOnly) {
 TEST_F(RunCommandCli, BvhOutputWritten) {
   const fs::path bvh = dir_ / "out.bvh";
   const Result r = cli(run_args(sensors("seq_b_first_tran")) + " --bvh " + bvh.string());
-  ASSERT_EQ(r.code, 0) << r.err;
+  ASSERT_EQ(r.exit_code, 0) << r.err;
   const std::string text = slurp(bvh);
   EXPECT_EQ(text.rfind("HIERARCHY", 0), 0u);
   EXPECT_NE(text.find("Frames: 240"), std::string::npos);
@@ -181,7 +155,7 @@ TEST_F(RunCommandCli, BvhOutputWritten) {
 
 TEST_F(RunCommandCli, HelpExplainsEveryOption) {
   const Result r = cli("run --help");
-  EXPECT_EQ(r.code, 0);
+  EXPECT_EQ(r.exit_code, 0);
   for (const char* opt : {"--weights", "--body", "--output", "--bvh", "--reproj", "--live", "--no-floor", "--no-vision"})
     EXPECT_NE(r.out.find(opt), std::string::npos) << opt;
   EXPECT_NE(cli("import-weights --help").out.find("--output"), std::string::npos);

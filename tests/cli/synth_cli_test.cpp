@@ -1,10 +1,7 @@
 // `robustcap synth` and `robustcap dataset build` end to end: the files they write follow their
 // contracts, the seed reproduces them, bad input gives one error line and exit code 2.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
-#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -19,6 +16,7 @@ namespace fs = std::filesystem;
 
 using robustcap::testing::contains;
 using robustcap::testing::run_cli;
+using robustcap::testing::TestDir;
 using Result = robustcap::testing::CliResult;
 
 int lines(const std::string& text) {
@@ -29,15 +27,8 @@ int lines(const std::string& text) {
 
 class SynthCliTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("robustcap_synth_cli_" +
-                                        std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) +
-                                        "_" + std::to_string(::getpid()));
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
   std::string path(const std::string& name) const { return "\"" + (dir_ / name).string() + "\""; }
-  fs::path dir_;
+  TestDir dir_{"robustcap_synth_cli"};
 };
 
 TEST_F(SynthCliTest, HelpExplainsEveryOption) {
