@@ -5,9 +5,7 @@
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <poll.h>
-#include <signal.h>
 #include <sys/socket.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <gtest/gtest.h>
@@ -20,7 +18,6 @@
 #include <fstream>
 #include <map>
 #include <mutex>
-#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
@@ -30,6 +27,9 @@
 #include <nlohmann/json.hpp>
 
 #include "robustcap/io/npy.h"
+
+#include "cli_runner.h"
+#include "serve_process.h"
 
 namespace fs = std::filesystem;
 
@@ -42,13 +42,11 @@ const fs::path kClip = kData / "live" / "cmu_02_01_2s.bvh";
 constexpr int kFrames = 120;  // the 2-s clip at 60 Hz
 constexpr int kBones = 22;    // humanoid bones the body drives
 using Clock = std::chrono::steady_clock;
-
-std::string slurp(const fs::path& p) {
-  std::ifstream f(p);
-  std::stringstream s;
-  s << f.rdbuf();
-  return s.str();
-}
+using testing::CliResult;
+using testing::port_after;
+using testing::run_cli;
+using testing::ServeProcess;
+using testing::TestDir;
 
 // ---- an OSC parser (OSC 1.0: big-endian, 4-byte padded strings) ----
 struct OscMessage {
@@ -166,57 +164,8 @@ class WsClient {
 
 class LiveCli : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("robustcap_cli_live_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::create_directories(dir_);
-  }
-  void TearDown() override {
-    if (server_ > 0) {
-      ::kill(server_, SIGKILL);
-      ::waitpid(server_, nullptr, 0);
-    }
-    fs::remove_all(dir_);
-  }
-  // Starts `robustcap serve ARGS` with stdout in a file; returns its "serve: udp ..." line.
-  std::string start_server(const std::vector<std::string>& args) {
-    const fs::path out = dir_ / "serve.out";
-    server_ = ::fork();
-    if (server_ == 0) {
-      std::freopen(out.c_str(), "w", stdout);
-      std::freopen((dir_ / "serve.err").c_str(), "w", stderr);
-      std::vector<char*> argv{const_cast<char*>(ROBUSTCAP_CLI), const_cast<char*>("serve")};
-      for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-      argv.push_back(nullptr);
-      ::execv(ROBUSTCAP_CLI, argv.data());
-      ::_exit(127);
-    }
-    const auto deadline = Clock::now() + std::chrono::seconds(20);
-    while (Clock::now() < deadline) {
-      const std::string s = slurp(out);
-      if (s.find('\n') != std::string::npos) return s;
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    }
-    return {};
-  }
-  static int port_after(const std::string& text, const std::string& key) {
-    const auto p = text.find(key);
-    return p == std::string::npos ? -1 : std::atoi(text.c_str() + p + key.size());
-  }
-  int stop_server() {
-    ::kill(server_, SIGTERM);
-    int status = 0;
-    ::waitpid(server_, &status, 0);
-    server_ = -1;
-    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  }
-  int cli(const std::string& args) {
-    const std::string cmd = std::string(ROBUSTCAP_CLI) + " " + args + " >" + (dir_ / "cli.out").string() + " 2>&1";
-    const int status = std::system(cmd.c_str());
-    return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  }
-  fs::path dir_;
-  pid_t server_ = -1;
+  TestDir dir_{"robustcap_cli_live"};
+  ServeProcess server_;  // declared after dir_: killed before dir_ is removed
 };
 
 TEST_F(LiveCli, SimulatedRigToServerMatchesRunOverWebSocketAndVmc) {
@@ -233,9 +182,10 @@ TEST_F(LiveCli, SimulatedRigToServerMatchesRunOverWebSocketAndVmc) {
   const std::string vmc_target = "127.0.0.1:" + std::to_string(ntohs(a.sin_port));
 
   const fs::path rec = dir_ / "session.rec";
-  const std::string line = start_server({"--weights", kWeights.string(), "--udp-port", "0", "--http-port", "0",
-                                         "--unity-port", "-1", "--vmc", vmc_target, "--record", rec.string(), "-q"});
-  ASSERT_FALSE(line.empty()) << slurp(dir_ / "serve.err");
+  const std::string line = server_.start(dir_, {"--weights", kWeights.string(), "--udp-port", "0", "--http-port", "0",
+                                                "--unity-port", "-1", "--vmc", vmc_target, "--record", rec.string(),
+                                                "-q"});
+  ASSERT_FALSE(line.empty()) << server_.errors();
   const int udp_port = port_after(line, "udp 127.0.0.1:");
   const int http_port = port_after(line, "http://127.0.0.1:");
   ASSERT_GT(udp_port, 0) << line;
@@ -263,16 +213,17 @@ TEST_F(LiveCli, SimulatedRigToServerMatchesRunOverWebSocketAndVmc) {
     }
   });
   const fs::path sensors = dir_ / "streamed.npz";
-  const int sim = cli("simulate " + kClip.string() + " --to 127.0.0.1:" + std::to_string(udp_port) + " --fast --write-sensors " +
-                      sensors.string());
+  const CliResult sim = run_cli("simulate " + kClip.string() + " --to 127.0.0.1:" + std::to_string(udp_port) +
+                                " --fast --write-sensors " + sensors.string());
   ws_reader.join();
   vmc_reader.join();
   ::close(vmc_fd);
-  ASSERT_EQ(sim, 0) << slurp(dir_ / "cli.out");
-  EXPECT_EQ(stop_server(), 0);
+  ASSERT_EQ(sim.exit_code, 0) << sim.output;
+  EXPECT_EQ(server_.stop(), 0);
 
-  ASSERT_EQ(cli("run " + sensors.string() + " --weights " + kWeights.string() + " --live -o " + (dir_ / "run.npz").string()), 0)
-      << slurp(dir_ / "cli.out");
+  const CliResult run_result = run_cli("run " + sensors.string() + " --weights " + kWeights.string() + " --live -o " +
+                                       (dir_ / "run.npz").string());
+  ASSERT_EQ(run_result.exit_code, 0) << run_result.output;
   const io::NpzFile run = io::read_npz(dir_ / "run.npz");
   const std::vector<float> pose = run.at("pose").to_f32(), tran = run.at("tran").to_f32();
   ASSERT_EQ(pose.size(), static_cast<std::size_t>(kFrames) * 24 * 9);
@@ -339,24 +290,28 @@ TEST_F(LiveCli, SimulatedRigToServerMatchesRunOverWebSocketAndVmc) {
   }
 
   // The recording replays bit-exactly.
-  EXPECT_EQ(cli("replay " + rec.string() + " --weights " + kWeights.string()), 0) << slurp(dir_ / "cli.out");
-  EXPECT_NE(slurp(dir_ / "cli.out").find("120 recorded poses, 120 replayed: bit-exact"), std::string::npos)
-      << slurp(dir_ / "cli.out");
+  const CliResult replay = run_cli("replay " + rec.string() + " --weights " + kWeights.string());
+  EXPECT_EQ(replay.exit_code, 0) << replay.output;
+  EXPECT_NE(replay.output.find("120 recorded poses, 120 replayed: bit-exact"), std::string::npos) << replay.output;
 }
 
 TEST_F(LiveCli, BadOptionsAreOneLineErrors) {
-  EXPECT_EQ(cli("serve --weights " + kWeights.string() + " --vmc nohost --duration-s 1"), 2);
-  EXPECT_NE(slurp(dir_ / "cli.out").find("--vmc: expected HOST:PORT"), std::string::npos);
-  EXPECT_EQ(cli("simulate " + kClip.string() + " --to 127.0.0.1:0"), 2);
-  EXPECT_EQ(cli("simulate " + kClip.string() + " --to 127.0.0.1:9 --dropout 9:1-2"), 2);
-  EXPECT_NE(slurp(dir_ / "cli.out").find("--dropout '9:1-2'"), std::string::npos);
-  EXPECT_EQ(cli("simulate " + kClip.string() + " --to 127.0.0.1:9 --format xml"), 2);
+  const CliResult vmc = run_cli("serve --weights " + kWeights.string() + " --vmc nohost --duration-s 1");
+  EXPECT_EQ(vmc.exit_code, 2);
+  EXPECT_NE(vmc.output.find("--vmc: expected HOST:PORT"), std::string::npos);
+  EXPECT_EQ(run_cli("simulate " + kClip.string() + " --to 127.0.0.1:0").exit_code, 2);
+  const CliResult dropout = run_cli("simulate " + kClip.string() + " --to 127.0.0.1:9 --dropout 9:1-2");
+  EXPECT_EQ(dropout.exit_code, 2);
+  EXPECT_NE(dropout.output.find("--dropout '9:1-2'"), std::string::npos);
+  EXPECT_EQ(run_cli("simulate " + kClip.string() + " --to 127.0.0.1:9 --format xml").exit_code, 2);
   std::ofstream(dir_ / "bad.rec") << "not a recording";
-  EXPECT_EQ(cli("replay " + (dir_ / "bad.rec").string() + " --weights " + kWeights.string()), 2);
-  EXPECT_NE(slurp(dir_ / "cli.out").find("expected a robustcap recording"), std::string::npos);
+  const CliResult replay = run_cli("replay " + (dir_ / "bad.rec").string() + " --weights " + kWeights.string());
+  EXPECT_EQ(replay.exit_code, 2);
+  EXPECT_NE(replay.output.find("expected a robustcap recording"), std::string::npos);
   for (const char* cmd : {"serve", "simulate", "replay"}) {
-    EXPECT_EQ(cli(std::string(cmd) + " --help"), 0);
-    EXPECT_NE(slurp(dir_ / "cli.out").find("--"), std::string::npos);
+    const CliResult help = run_cli(std::string(cmd) + " --help");
+    EXPECT_EQ(help.exit_code, 0);
+    EXPECT_NE(help.output.find("--"), std::string::npos);
   }
 }
 
