@@ -6,47 +6,20 @@
 // (exit 1) on a page error, a request outside the server, no frame processed or no packet sent.
 // Console errors are reported but MediaPipe's wasm logs some harmless ones, so they are listed, not
 // fatal. playwright-core comes from web/node_modules (npm ci in web/).
-import { createRequire } from 'node:module';
-import { mkdtempSync, rmSync } from 'node:fs';
-import { tmpdir } from 'node:os';
-import { join, dirname, resolve } from 'node:path';
-import { fileURLToPath } from 'node:url';
+import { join, resolve } from 'node:path';
+import { defaultChromium, finish, fromServer, inChromium } from './browser.mjs';
 
-const here = dirname(fileURLToPath(import.meta.url));
-const require = createRequire(join(here, '..', '..', 'web', 'package.json'));
-const { chromium } = require('playwright-core');
-
-const [url, videoFile, outDir, executable = '/usr/bin/chromium'] = process.argv.slice(2);
+const [url, videoFile, outDir, executable = defaultChromium] = process.argv.slice(2);
 if (!url || !videoFile || !outDir) {
   console.error('usage: node capture_check.mjs http://HOST:PORT/capture VIDEO OUT_DIR [CHROMIUM]');
   process.exit(2);
 }
 const origin = new URL(url).origin;
-const userDataDir = mkdtempSync(join(tmpdir(), 'robustcap-capture-'));
-const problems = [];
 const consoleErrors = [];
+const fetched = new Set();  // paths fetched from the server
 const summary = {};
-let context;
-try {
-  context = await chromium.launchPersistentContext(userDataDir, {
-    executablePath: executable,
-    headless: true,
-    viewport: { width: 1100, height: 620 },
-    args: ['--headless', '--no-sandbox', '--disable-gpu', '--use-angle=swiftshader', '--enable-unsafe-swiftshader',
-           '--disable-quic', '--no-first-run', '--disable-background-networking', '--disable-component-update',
-           '--disable-sync', '--autoplay-policy=no-user-gesture-required'],
-  });
-  const page = await context.newPage();
-  page.on('console', msg => { if (msg.type() === 'error') consoleErrors.push(msg.text()); });
-  page.on('pageerror', err => problems.push('page error: ' + err.message));
-  const fetched = new Set();
-  await page.route('**/*', route => {
-    const u = route.request().url();
-    if (u.startsWith(origin + '/')) { fetched.add(new URL(u).pathname); return route.continue(); }
-    if (u.startsWith('data:') || u.startsWith('blob:')) return route.continue();
-    problems.push('request outside the server: ' + u);
-    return route.abort();
-  });
+
+async function checkCapture(page, problems) {
   await page.goto(url);
   await page.waitForFunction(() => window.robustcapCapture && (window.robustcapCapture.ready || window.robustcapCapture.errors.length),
                              null, { timeout: 120000 });
@@ -71,15 +44,12 @@ try {
   if (state.errors.length) problems.push('page reported: ' + state.errors.join('; '));
   if (!(state.frames > 0)) problems.push('no frame processed');
   if (!(state.sent > 0)) problems.push('no packet sent');
-} catch (e) {
-  problems.push('exception: ' + e.message);
-} finally {
-  if (context) await context.close();
-  rmSync(userDataDir, { recursive: true, force: true });
 }
+
+// MediaPipe's wasm logs some harmless console errors: they are listed in the summary, not fatal.
+const problems = await inChromium({ name: 'capture', executable, viewport: { width: 1100, height: 620 },
+                                    args: ['--autoplay-policy=no-user-gesture-required'],
+                                    requests: fromServer(origin, u => fetched.add(new URL(u).pathname)),
+                                    onConsoleError: text => consoleErrors.push(text) }, checkCapture);
 console.log(JSON.stringify(summary));
-if (problems.length) {
-  for (const p of problems) console.error(p);
-  process.exit(1);
-}
-console.log('capture ok');
+finish(problems, 'capture ok');

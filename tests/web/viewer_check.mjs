@@ -8,17 +8,10 @@
 // panel does not go from idle to a running countdown with IMU 0's prompt when "Calibrate" is clicked
 // (OUT_DIR/viewer_calibration.png). playwright-core comes
 // from web/node_modules (npm ci in web/).
-import { createRequire } from 'node:module';
-import { mkdtempSync, rmSync } from 'node:fs';
-import { tmpdir } from 'node:os';
-import { join, dirname } from 'node:path';
-import { fileURLToPath } from 'node:url';
+import { join } from 'node:path';
+import { defaultChromium, finish, fromServer, inChromium, sampleCanvas } from './browser.mjs';
 
-const here = dirname(fileURLToPath(import.meta.url));
-const require = createRequire(join(here, '..', '..', 'web', 'package.json'));
-const { chromium } = require('playwright-core');
-
-const [url, outDir, executable = '/usr/bin/chromium'] = process.argv.slice(2);
+const [url, outDir, executable = defaultChromium] = process.argv.slice(2);
 if (!url || !outDir) {
   console.error('usage: node viewer_check.mjs http://HOST:PORT/ OUT_DIR [CHROMIUM]');
   process.exit(2);
@@ -26,62 +19,23 @@ if (!url || !outDir) {
 const origin = new URL(url).origin;
 const firstFrames = Number(process.env.VIEWER_FIRST_FRAMES || 10);  // poses before the first snapshot
 const gapFrames = Number(process.env.VIEWER_GAP_FRAMES || 30);      // poses between the two snapshots
+// A snapshot: every 7th pixel of the canvas and the number of poses the page had drawn.
+const snapshot = { every: 7, keepSamples: true, counter: 'robustcapFrames' };
 
-// Samples the WebGL canvas through a 2D copy (preserveDrawingBuffer keeps the last frame readable).
-function snapshot() {
-  const c = document.querySelector('#view canvas');
-  if (!c) return { found: false };
-  const copy = document.createElement('canvas');
-  copy.width = c.width;
-  copy.height = c.height;
-  const ctx = copy.getContext('2d');
-  ctx.drawImage(c, 0, 0);
-  const pixels = ctx.getImageData(0, 0, c.width, c.height).data;
-  const samples = [];
-  const colours = new Set();
-  for (let i = 0; i < pixels.length; i += 4 * 7) {
-    const rgb = (pixels[i] << 16) | (pixels[i + 1] << 8) | pixels[i + 2];
-    samples.push(rgb);
-    colours.add(rgb);
-  }
-  return { found: true, webgl: !!(c.getContext('webgl2') || c.getContext('webgl')), width: c.width, height: c.height,
-           colours: colours.size, samples, frames: window.robustcapFrames };
-}
+const summary = {};  // what the check saw, printed as one JSON line whatever the outcome
 
-const userDataDir = mkdtempSync(join(tmpdir(), 'robustcap-viewer-'));
-const problems = [];
-const summary = {};
-let context;
-try {
-  context = await chromium.launchPersistentContext(userDataDir, {
-    executablePath: executable,
-    headless: true,
-    viewport: { width: 1280, height: 800 },
-    args: ['--headless', '--no-sandbox', '--disable-gpu', '--use-angle=swiftshader', '--enable-unsafe-swiftshader',
-           '--disable-quic', '--no-first-run', '--disable-background-networking', '--disable-component-update',
-           '--disable-sync'],
-  });
-  const page = await context.newPage();
-  page.on('console', msg => { if (msg.type() === 'error') problems.push('console error: ' + msg.text()); });
-  page.on('pageerror', err => problems.push('page error: ' + err.message));
-  // Everything comes from the server: any other origin is a failure.
-  await page.route('**/*', route => {
-    const u = route.request().url();
-    if (u.startsWith(origin + '/') || u.startsWith('data:') || u.startsWith('blob:')) return route.continue();
-    problems.push('request outside the server: ' + u);
-    return route.abort();
-  });
+async function checkViewer(page, problems) {
   await page.goto(url);
   await page.waitForFunction(() => window.robustcapViewerReady === true && window.robustcapConnected === true, null,
                              { timeout: 20000 });
   console.log('viewer connected');
   await page.waitForFunction(n => window.robustcapFrames >= n, firstFrames, { timeout: 30000 });
-  const a = await page.evaluate(snapshot);
+  const a = await page.evaluate(sampleCanvas, snapshot);
   await page.screenshot({ path: join(outDir, 'viewer_1.png') });
   await page.waitForFunction(n => window.robustcapFrames >= n, a.frames + gapFrames, { timeout: 30000 });
   // Two animation frames so the canvas shows the latest pose.
   await page.evaluate(() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r))));
-  const b = await page.evaluate(snapshot);
+  const b = await page.evaluate(sampleCanvas, snapshot);
   await page.screenshot({ path: join(outDir, 'viewer_2.png') });
   // The HUD's server counters come from /stats every 500 ms: wait for one refresh after the poses.
   await page.waitForFunction(() => window.robustcapStats && window.robustcapStats.poses > 0 &&
@@ -130,15 +84,10 @@ try {
   if (hud.status !== 'connected') problems.push('HUD status: ' + hud.status);
   if (!(hud.received > 0 && hud.poses > 0)) problems.push(`HUD counters: ${hud.received} packets, ${hud.poses} poses`);
   if (!Number.isFinite(hud.confidence)) problems.push('HUD confidence: ' + hud.confidence);
-} catch (e) {
-  problems.push('exception: ' + e.message);
-} finally {
-  if (context) await context.close();
-  rmSync(userDataDir, { recursive: true, force: true });
 }
+
+// Everything comes from the server: any other origin is a failure.
+const problems = await inChromium({ name: 'viewer', executable, viewport: { width: 1280, height: 800 },
+                                    requests: fromServer(origin) }, checkViewer);
 console.log(JSON.stringify(summary));
-if (problems.length) {
-  for (const p of problems) console.error(p);
-  process.exit(1);
-}
-console.log('viewer ok');
+finish(problems, 'viewer ok');
