@@ -8,6 +8,8 @@
 #include "robustcap/base/error.h"
 #include "robustcap/io/asf_amc.h"
 
+#include "io/broken_file.h"
+
 namespace robustcap::io {
 namespace {
 
@@ -68,31 +70,20 @@ TEST(AmcReader, ReadsBothCmuTakes) {
   EXPECT_EQ(read_amc(kCmu + "11_01.amc", s11).frames, 597);
 }
 
-struct BrokenCase {
-  const char* file;
-  ErrorKind kind;
-  const char* line;
-  const char* phrase;
-};
+using testing::BrokenCase;
 
 class AsfAmcBroken : public ::testing::TestWithParam<BrokenCase> {};
 
 TEST_P(AsfAmcBroken, FailsWithFileLineAndReason) {
   const BrokenCase& c = GetParam();
   const std::string path = kData + "broken/" + c.file;
-  try {
+  testing::expect_read_fails(c, [&] {
     if (std::string(c.file).ends_with(".asf")) {
       read_asf(path);
     } else {
       read_amc(path, read_asf(kData + "tiny.asf"));
     }
-    FAIL() << c.file << " was accepted";
-  } catch (const Error& e) {
-    const std::string message = e.what();
-    EXPECT_EQ(e.kind(), c.kind) << message;
-    EXPECT_NE(message.find(c.line), std::string::npos) << message;
-    EXPECT_NE(message.find(c.phrase), std::string::npos) << message;
-  }
+  });
 }
 
 INSTANTIATE_TEST_SUITE_P(

@@ -6,6 +6,8 @@
 #include "robustcap/base/error.h"
 #include "robustcap/io/bvh.h"
 
+#include "io/broken_file.h"
+
 namespace robustcap::io {
 namespace {
 
@@ -93,26 +95,13 @@ TEST(BvhReader, ReadsEveryCmuClip) {
   }
 }
 
-struct BrokenCase {
-  const char* file;
-  ErrorKind kind;
-  const char* line;     // "file:line" prefix expected in the message
-  const char* phrase;   // what the message must say
-};
+using testing::BrokenCase;
 
 class BvhBroken : public ::testing::TestWithParam<BrokenCase> {};
 
 TEST_P(BvhBroken, FailsWithFileLineAndReason) {
   const BrokenCase& c = GetParam();
-  try {
-    read_bvh(kData + "broken/" + c.file);
-    FAIL() << c.file << " was accepted";
-  } catch (const Error& e) {
-    const std::string message = e.what();
-    EXPECT_EQ(e.kind(), c.kind) << message;
-    EXPECT_NE(message.find(c.line), std::string::npos) << message;
-    EXPECT_NE(message.find(c.phrase), std::string::npos) << message;
-  }
+  testing::expect_read_fails(c, [&] { read_bvh(kData + "broken/" + c.file); });
 }
 
 INSTANTIATE_TEST_SUITE_P(
