@@ -133,12 +133,6 @@ struct Ymm16 {
   }
 };
 
-// reduce_lanes() of the 8 rows of a block at once: the same additions of the same pairs (lane j
-// with lane j + w, for w = 8, 4, 2, 1), so the same bits, in shuffle-and-add steps instead of
-// 8 x 15 scalar adds. sums[r] is row r's sum (r < 8). (Results go through memory, not a vector
-// return value, so that no function outside the target-specific callers returns a vector.)
-static_assert(kBlockRows == 8 && kLanes == 16, "block_sums() is written for 8 x 16 blocks");
-
 // __builtin_shufflevector (GCC >= 12 and clang) with the lane lists of each step: LO picks lane j
 // of each group, HI lane j + w, from the concatenation of the two operands.
 #define ROBUSTCAP_Y_LO4 0, 1, 2, 3, 8, 9, 10, 11
@@ -156,6 +150,12 @@ static_assert(kBlockRows == 8 && kLanes == 16, "block_sums() is written for 8 x 
 #define ROBUSTCAP_Z_EVEN 0, 2, 4, 6, 8, 10, 12, 14, 0, 2, 4, 6, 8, 10, 12, 14
 #define ROBUSTCAP_Z_ODD 1, 3, 5, 7, 9, 11, 13, 15, 1, 3, 5, 7, 9, 11, 13, 15
 #define ROBUSTCAP_PAIR_SUM(a, b, LO, HI) (__builtin_shufflevector(a, b, LO) + __builtin_shufflevector(a, b, HI))
+
+// reduce_lanes() of the 8 rows of a block at once: the same additions of the same pairs (lane j
+// with lane j + w, for w = 8, 4, 2, 1), so the same bits, in shuffle-and-add steps instead of
+// 8 x 15 scalar adds. sums[r] is row r's sum (r < 8). (Results go through memory, not a vector
+// return value, so that no function outside the target-specific callers returns a vector.)
+static_assert(kBlockRows == 8 && kLanes == 16, "block_sums() is written for 8 x 16 blocks");
 
 // The steps w = 4, 2, 1 on s[r] = 8 lanes of row r (after w = 8).
 __attribute__((always_inline)) inline void block_sums_8(const V8* s, float (&sums)[kLanes]) noexcept {
