@@ -147,15 +147,16 @@ Bytes read_file(const fs::path& path) {
   return Bytes(std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>());
 }
 
-int usage(const char* program) {
-  std::fprintf(stderr,
+// --help prints to stdout and exits 0; a usage error prints to stderr and exits 2.
+int usage(const char* program, bool asked) {
+  std::fprintf(asked ? stdout : stderr,
                "usage: %s [--mutations N] [--seed S] [--timeout SECONDS] SEED_FILE_OR_DIR...\n"
                "  Runs the fuzz target on every seed file (directories are read recursively), then on N\n"
                "  seeded random mutations of the seeds in turn (default 0; seed S, default 1). A crash,\n"
                "  or one input running longer than SECONDS (default 10: a hang), writes the input to\n"
                "  fuzz-<target>-crash.bin and fails.\n",
                program);
-  return 2;
+  return asked ? 0 : 2;
 }
 
 }  // namespace
@@ -169,7 +170,7 @@ int main(int argc, char** argv) {
     if ((arg == "--mutations" || arg == "--seed" || arg == "--timeout") && i + 1 < argc) {
       char* end = nullptr;
       const unsigned long long v = std::strtoull(argv[++i], &end, 10);
-      if (end == nullptr || *end != '\0') return usage(argv[0]);
+      if (end == nullptr || *end != '\0') return usage(argv[0], false);
       if (arg == "--mutations") {
         mutations = static_cast<long>(v);
       } else if (arg == "--timeout") {
@@ -177,13 +178,15 @@ int main(int argc, char** argv) {
       } else {
         seed = v;
       }
-    } else if (arg == "--help" || arg == "-h" || arg.starts_with("--")) {
-      return usage(argv[0]);
+    } else if (arg == "--help" || arg == "-h") {
+      return usage(argv[0], true);
+    } else if (arg.starts_with("--")) {
+      return usage(argv[0], false);
     } else {
       paths.emplace_back(arg);
     }
   }
-  if (paths.empty()) return usage(argv[0]);
+  if (paths.empty()) return usage(argv[0], false);
 
   const std::string target = fs::path(argv[0]).filename().string();
   std::snprintf(g_crash_path, sizeof g_crash_path, "%s-crash.bin", target.c_str());
