@@ -16,6 +16,7 @@
 
 #include "robustcap/live/packets.h"
 #include "robustcap/live/server.h"
+#include "robustcap/live/simulated_rig.h"
 #include "robustcap/synth/procedural_motion.h"
 #include "robustcap/synth/sensor_synthesis.h"
 
@@ -56,13 +57,7 @@ void BM_PacketToPose(benchmark::State& state) {
   int t = 0;
   for (auto _ : state) {
     const int f = t++ % seq.frames;
-    p.sequence = static_cast<std::uint32_t>(f);
-    p.imu.present.fill(true);
-    for (int i = 0; i < 6; ++i) {
-      p.imu.camera_R_bone[i] = seq.imu_ori[f * 6 + i];
-      p.imu.acc_camera[i] = seq.imu_acc[f * 6 + i];
-    }
-    for (int n = 0; n < 33; ++n) p.keypoints[n] = {seq.kp2d[f * 33 + n].x(), seq.kp2d[f * 33 + n].y(), seq.kp2d[f * 33 + n].z()};
+    live::fill_frame_packet(seq, f, p);
     const std::size_t nk = live::encode_keypoints_binary(p, buf);
     ::sendto(fd, buf.data(), nk, 0, reinterpret_cast<sockaddr*>(&to), sizeof to);
     const std::size_t n = live::encode_imu_binary(p, buf);

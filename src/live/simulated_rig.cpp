@@ -79,6 +79,21 @@ synth::SensorSequence streamed_sequence(const synth::SensorSequence& in, const R
   return s;
 }
 
+void fill_frame_packet(const synth::SensorSequence& sequence, int t, Packet& p) noexcept {
+  for (int n = 0; n < body::kNumLandmarks; ++n) {
+    const Vec3f& k = sequence.kp2d[t * body::kNumLandmarks + n];
+    p.keypoints[n] = {k.x(), k.y(), k.z()};
+  }
+  p.imu.kind = ImuFrameKind::kCamera;
+  p.imu.present.fill(true);
+  for (int i = 0; i < body::kNumImus; ++i) {
+    p.imu.camera_R_bone[i] = sequence.imu_ori[t * body::kNumImus + i];
+    p.imu.acc_camera[i] = sequence.imu_acc[t * body::kNumImus + i];
+  }
+  p.camera_R_model = sequence.camera.camera_R_world;
+  p.sequence = static_cast<std::uint32_t>(t);
+}
+
 RigReport stream_sequence(const synth::SensorSequence& seq, const RigOptions& o, const std::string& host, int port) {
   o.validate(seq.frames);
   sockaddr_in to{};
@@ -128,16 +143,8 @@ RigReport stream_sequence(const synth::SensorSequence& seq, const RigOptions& o,
       std::this_thread::sleep_for(std::chrono::microseconds(o.fast_gap_us));
     }
     p.t_ns = t0_ns + static_cast<std::int64_t>(std::llround(t * dt_s * 1e9));
-    for (int n = 0; n < body::kNumLandmarks; ++n) {
-      const Vec3f& k = seq.kp2d[t * 33 + n];
-      p.keypoints[n] = {k.x(), k.y(), k.z()};
-    }
-    p.imu.kind = ImuFrameKind::kCamera;
-    for (int i = 0; i < body::kNumImus; ++i) {
-      p.imu.present[i] = !(t > 0 && dropped_out(o, i, t));
-      p.imu.camera_R_bone[i] = seq.imu_ori[t * 6 + i];
-      p.imu.acc_camera[i] = seq.imu_acc[t * 6 + i];
-    }
+    fill_frame_packet(seq, t, p);
+    for (int i = 0; i < body::kNumImus; ++i) p.imu.present[i] = !(t > 0 && dropped_out(o, i, t));
     if (o.format == RigFormat::kAuthors) {
       // The authors' server takes R_CM from the first datagram and drops the rest of it: frame 0
       // goes twice so that it is also processed.

@@ -58,14 +58,7 @@ synth::SensorSequence walk(int frames) {
 Packet imu_packet(const synth::SensorSequence& s, int t) {
   Packet p;
   p.type = PacketType::kImu;
-  p.sequence = static_cast<std::uint32_t>(t);
-  p.imu.present.fill(true);
-  for (int i = 0; i < 6; ++i) {
-    p.imu.camera_R_bone[i] = s.imu_ori[t * 6 + i];
-    p.imu.acc_camera[i] = s.imu_acc[t * 6 + i];
-  }
-  for (int n = 0; n < 33; ++n) p.keypoints[n] = {s.kp2d[t * 33 + n].x(), s.kp2d[t * 33 + n].y(), s.kp2d[t * 33 + n].z()};
-  p.camera_R_model = s.camera.camera_R_world;
+  fill_frame_packet(s, t, p);
   return p;
 }
 

@@ -22,6 +22,7 @@
 
 #include "robustcap/live/packets.h"
 #include "robustcap/live/server.h"
+#include "robustcap/live/simulated_rig.h"
 #include "robustcap/live/vmc.h"
 #include "robustcap/synth/procedural_motion.h"
 #include "robustcap/synth/sensor_synthesis.h"
@@ -89,13 +90,7 @@ TEST(UnityStream, EveryPoseArrivesInOrderAndDecodesToTheEnginesPose) {
   char chunk[65536];
   for (int t = 0; t < frames; ++t) {
     Packet p;
-    p.sequence = static_cast<std::uint32_t>(t);
-    p.imu.present.fill(true);
-    for (int i = 0; i < 6; ++i) {
-      p.imu.camera_R_bone[i] = s.imu_ori[t * 6 + i];
-      p.imu.acc_camera[i] = s.imu_acc[t * 6 + i];
-    }
-    for (int n = 0; n < 33; ++n) p.keypoints[n] = {s.kp2d[t * 33 + n].x(), s.kp2d[t * 33 + n].y(), s.kp2d[t * 33 + n].z()};
+    fill_frame_packet(s, t, p);
     if (t % 2 == 0) {
       p.type = PacketType::kKeypoints;
       feed(p, encode_keypoints_binary(p, buf));

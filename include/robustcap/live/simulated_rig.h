@@ -7,6 +7,7 @@
 #include <string_view>
 #include <vector>
 
+#include "robustcap/live/packets.h"
 #include "robustcap/synth/sensor_synthesis.h"
 
 namespace robustcap::live {
@@ -40,6 +41,11 @@ struct RigReport {
   int frames = 0;
   std::uint64_t imu_packets = 0, keypoint_packets = 0, session_packets = 0, lost = 0;
 };
+
+// Frame t of `sequence` into `p`: its 33 keypoints, the six IMUs (camera frame, all present) and
+// camera_R_model = the sequence's camera_R_world, with sequence number t. The type, subject and
+// timestamp are left as they are. Does not allocate.
+void fill_frame_packet(const synth::SensorSequence& sequence, int t, Packet& p) noexcept;
 
 // What the server sees when nothing is lost: keypoints held between camera frames, dropped-out
 // IMUs holding their last reading. `robustcap run` on this sequence is the reference for the server.
