@@ -7,7 +7,6 @@
 
 #include "memory_floor.h"
 
-#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <memory>
@@ -98,14 +97,13 @@ void step_benchmark(benchmark::State& state, float confidence) {
   fusion::Estimate estimate;
   (void)estimator.step(frame, first, estimate);
   const fusion::FrameOptions next;
-  const double cpu0 = bench::thread_cpu_now(), wall0 = bench::wall_now();
+  const bench::LoopTimer timer;
   for (auto _ : state) {
     const Status st = estimator.step(frame, next, estimate);
     benchmark::DoNotOptimize(estimate.p_camera_root.data());
     if (!st.ok()) state.SkipWithError(std::string(st.message()).c_str());
   }
-  const double n = static_cast<double>(std::max<std::int64_t>(1, state.iterations()));
-  const bench::Seconds step{(bench::thread_cpu_now() - cpu0) / n, (bench::wall_now() - wall0) / n};
+  const bench::Seconds step = timer.per_iteration(state);
   const std::int64_t bytes = s.weights.step_bytes();
   const bench::Seconds floor = bench::floor_seconds(bytes);
   state.SetBytesProcessed(state.iterations() * bytes);

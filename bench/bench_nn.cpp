@@ -33,21 +33,7 @@ using robustcap::bench::StreamBuffer;
 
 using robustcap::bench::floor_seconds;
 using robustcap::bench::Seconds;
-using robustcap::bench::thread_cpu_now;
-using robustcap::bench::wall_now;
-
-// Times the benchmark loop itself (thread CPU and wall), for the floor ratios.
-class LoopTimer {
- public:
-  LoopTimer() : cpu0_(thread_cpu_now()), wall0_(wall_now()) {}
-  Seconds per_iteration(const benchmark::State& state) const {
-    const double n = static_cast<double>(std::max<benchmark::IterationCount>(state.iterations(), 1));
-    return {(thread_cpu_now() - cpu0_) / n, (wall_now() - wall0_) / n};
-  }
-
- private:
-  double cpu0_, wall0_;
-};
+using robustcap::bench::LoopTimer;
 
 void report(benchmark::State& state, std::int64_t bytes, const LoopTimer& timer) {
   const Seconds step = timer.per_iteration(state);

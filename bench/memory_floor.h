@@ -83,6 +83,19 @@ struct Seconds {
   double wall = 0.0;  // elapsed time
 };
 
+// Times a benchmark loop (thread CPU and wall): start it right before the loop.
+class LoopTimer {
+ public:
+  LoopTimer() : cpu0_(thread_cpu_now()), wall0_(wall_now()) {}
+  Seconds per_iteration(const benchmark::State& state) const {
+    const double n = static_cast<double>(std::max<benchmark::IterationCount>(state.iterations(), 1));
+    return {(thread_cpu_now() - cpu0_) / n, (wall_now() - wall0_) / n};
+  }
+
+ private:
+  double cpu0_, wall0_;
+};
+
 // The floor for `bytes`: the median time of one read pass, for the faster of the two read-sums
 // (by thread CPU time). Measure it right after the loop it is compared with, so both see the same
 // load on a shared machine; thread CPU time is the figure to trust there (it leaves out the time
