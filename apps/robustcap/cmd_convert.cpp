@@ -40,7 +40,11 @@ int run_convert(const ConvertArgs& args) {
     if (!report.flavour.empty()) std::printf(", %s", report.flavour.c_str());
     if (!report.unit.empty()) std::printf(", unit %s", report.unit.c_str());
     if (report.dropped_rest_frame) std::printf(", rest-pose first frame dropped");
+    if (report.dropped_zero_frames > 0) std::printf(", %d all-zero frames dropped", report.dropped_zero_frames);
+    if (report.dropped_transient_frames > 0)
+      std::printf(", %d leading transient frames dropped", report.dropped_transient_frames);
     std::printf("): %d frames at %g fps\n", source.frames(), source.fps);
+    for (const std::string& w : report.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
     std::printf("wrote %s: %d frames at %g fps, %.4f s\n", args.output.c_str(), out.frames(), out.fps, out.duration_s());
   }
   return 0;
@@ -51,8 +55,8 @@ const CommandRegistration registration(
       auto args = std::make_shared<ConvertArgs>();
       app.description(
           "Convert a motion file to another format, retargeted onto the 24-joint body and resampled.\n"
-          "Readers by extension: .bvh (CMU MotionBuilder v1/v2, CMU 3ds Max, SMPL-named), .amc (with its\n"
-          ".asf), .npz (AMASS layout). Writers: .bvh (SMPL joint names) and .npz (AMASS layout, Z-up).");
+          "Readers by extension: .bvh (MotionBuilder v1/v2 and lower-case, 3ds Max, Acclaim bone names, Daz/Poser,\n"
+          "MakeHuman, SMPL-named), .amc (with its .asf), .npz (AMASS layout). Writers: .bvh (SMPL joint names) and .npz (AMASS layout, Z-up).");
       app.add_option("input", args->input, "Motion file to read (.bvh, .amc or AMASS .npz)")->required();
       app.add_option("-o,--output", args->output, "File to write (.bvh or .npz), chosen by extension")->required();
       app.add_option("--fps", args->fps, "Output frame rate in Hz; rotations slerped, positions interpolated")
@@ -62,7 +66,8 @@ const CommandRegistration registration(
                      "(guessed from the skeleton's height; an .asf's own :units)")
           ->capture_default_str();
       app.add_flag("--keep-rest-frame", args->keep_rest_frame,
-                   "Keep a MotionBuilder rest-pose first frame (dropped by default: it is not motion)");
+                   "Keep every frame: by default a rest-pose (T-pose) first frame and the ramp from it into the "
+                   "first pose (joints turning faster than 600 deg/s in the first 0.5 s) are dropped: they are not motion");
       app.add_option("--body", args->body, "SMPL model .npz to retarget onto (default: the built-in mean body)");
       app.add_option("--asf", args->asf, "Skeleton for an .amc input (default: the .asf beside it)");
       app.add_flag("-q,--quiet", args->quiet, "Print nothing on success");

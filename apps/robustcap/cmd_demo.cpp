@@ -40,15 +40,6 @@ using math::Mat3f;
 using math::Vec3f;
 using Clock = std::chrono::steady_clock;
 
-// The demo camera: a 1920x1080 image with f = 1000 px (the virtual image of spec §6.7), level, at
-// the subject's mean root height, on the side the subject faces in frame 0.
-constexpr int kImageWidthPx = 1920;
-constexpr int kImageHeightPx = 1080;
-constexpr double kFocalPx = 1000.0;
-constexpr float kMinCameraDistanceM = 4.0f;   // a typical webcam-to-person distance in the paper's setups
-constexpr float kCameraDistanceStepM = 0.5f;  // moved back in these steps until the whole clip is in view
-constexpr float kMaxCameraDistanceM = 30.0f;
-constexpr float kImageMargin = 0.9f;          // joints must stay within 90% of the half-image
 constexpr int kMinFrames = 60;                // one second: room for the failure episodes
 
 struct DemoArgs {
@@ -66,50 +57,6 @@ struct DemoArgs {
 fs::path resolve(const fs::path& root, const std::string& path) {
   const fs::path p(path);
   return p.is_absolute() ? p : root / p;
-}
-
-// A level camera looking at the subject from the direction it faces in frame 0, moved back until
-// every joint of every frame projects inside the image (with a margin).
-synth::Camera demo_camera(const synth::PosedSequence& posed, const motion::Motion& clip) {
-  const int T = posed.frames;
-  Vec3f centre = Vec3f::Zero();
-  for (int t = 0; t < T; ++t) centre += posed.joints[static_cast<std::size_t>(t) * body::kNumJoints];
-  centre /= static_cast<float>(T);
-  // SMPL's body faces its root frame's +z; the motion world is Y-up.
-  Vec3f facing = clip.frame_rotations(0)[0] * Vec3f::UnitZ();
-  facing.y() = 0.0f;
-  if (facing.norm() < 1e-3f) facing = Vec3f::UnitZ();  // lying down at frame 0: any side will do
-  facing.normalize();
-
-  synth::Camera camera;
-  camera.K = synth::intrinsics_for_image(kImageWidthPx, kImageHeightPx, kFocalPx);
-  camera.width_px = kImageWidthPx;
-  camera.height_px = kImageHeightPx;
-  // Camera axes in the world (OpenCV): z forward = toward the subject, y down, x = y cross z.
-  const Vec3f z_axis = -facing;
-  const Vec3f y_axis(0.0f, -1.0f, 0.0f);
-  const Vec3f x_axis = y_axis.cross(z_axis);
-  camera.camera_R_world.row(0) = x_axis;
-  camera.camera_R_world.row(1) = y_axis;
-  camera.camera_R_world.row(2) = z_axis;
-
-  const float half_w = kImageMargin * static_cast<float>(kImageWidthPx / 2.0 / kFocalPx);
-  const float half_h = kImageMargin * static_cast<float>(kImageHeightPx / 2.0 / kFocalPx);
-  for (float distance = kMinCameraDistanceM;; distance += kCameraDistanceStepM) {
-    const Vec3f position = centre + facing * distance;
-    camera.camera_t_world = -(camera.camera_R_world * position);
-    bool inside = true;
-    for (const Vec3f& p_world : posed.joints) {
-      const Vec3f p = camera.to_camera(p_world);
-      if (p.z() < 1.0f || std::abs(p.x() / p.z()) > half_w || std::abs(p.y() / p.z()) > half_h) {
-        inside = false;
-        break;
-      }
-    }
-    if (inside || distance >= kMaxCameraDistanceM) break;
-  }
-  camera.validate();
-  return camera;
 }
 
 // The vision failure in the middle of the clip: one arm occluded, then both legs as well (the
@@ -183,7 +130,8 @@ int run_demo(const DemoArgs& args) {
   // Sensors: a fixed camera in front of the subject and the failure in the middle.
   synth::PosedSequence posed;
   synth::pose_sequence(body, clip, posed);
-  const synth::Camera camera = demo_camera(posed, clip);
+  // The camera of a webcam set-up: level, in front of the subject (synth::framing_camera).
+  const synth::Camera camera = synth::framing_camera(posed.joints, clip.frame_rotations(0)[0]);
   const std::vector<synth::FailureEpisode> episodes = demo_episodes(clip.frames());
   synth::SensorSynthesisOptions synthesis;
   synthesis.validate();

@@ -44,6 +44,11 @@ int run_info(const std::string& path, const std::string& asf) {
     }
     std::printf("unit: %s\n", source.unit_description.c_str());
     std::printf("rest_pose_first_frame: %s\n", motion::is_rest_pose_frame(bvh, 0) ? "yes" : "no");
+    for (const std::string& w : bvh.warnings) std::printf("warning: %s\n", w.c_str());
+    // What a reader of the motion keeps (robustcap convert, dataset build): the body's frames.
+    const motion::SourceSkeleton kept = motion::source_from_bvh(bvh);
+    std::printf("motion_frames: %d (dropped: %s rest frame, %d all-zero, %d transient)\n", kept.frames,
+                kept.dropped_rest_frame ? "1" : "0", kept.dropped_zero_frames, kept.dropped_transient_frames);
   } else if (ext == ".asf") {
     const io::AsfSkeleton skeleton = io::read_asf(file);
     std::printf("kind: asf\nname: %s\nbones: %zu\nlength_unit: %g\nangles: %s\n", skeleton.name.c_str(),

@@ -1,5 +1,6 @@
 #include "robustcap/io/bvh.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 
@@ -235,18 +236,24 @@ BvhFile parse_bvh(std::string_view text, std::string_view name) {
     throw Error(ErrorKind::kValue, where(name, time_line + 1) + ": expected a frame time > 0 s, got '" +
                                        std::string(time_values[0]) + "'");
   }
-  file.frames = static_cast<int>(frames);
-  file.values.reserve(static_cast<std::size_t>(file.frames) * file.channel_count);
+  // A frame count that disagrees with the data lines, or a last line cut short, are read as the
+  // data says, with a warning (as Blender does); a short line anywhere else is an error.
+  // The count only sizes the buffer: a file cannot hold more frames than it has lines.
+  const std::size_t data_lines = lines.size() - std::min(lines.size(), li);
+  const int declared = static_cast<int>(std::min(frames, 2e9));
+  file.values.reserve(std::min(static_cast<std::size_t>(declared), data_lines) * file.channel_count);
   int frame = 0;
   while (true) {
     const int line = next_content_line();
     if (line < 0) break;
-    if (frame == file.frames) {
-      throw Error(ErrorKind::kFormat, where(name, line + 1) + ": frame count disagrees with the data: 'Frames: " +
-                                          std::to_string(file.frames) + "' but more frame lines follow");
-    }
     auto values = detail::split_tokens(lines[line]);
     if (static_cast<int>(values.size()) != file.channel_count) {
+      const bool last = next_content_line() < 0;
+      if (last && static_cast<int>(values.size()) < file.channel_count) {
+        file.warnings.push_back(where(name, line + 1) + ": last frame line cut short (" + std::to_string(values.size()) +
+                                " of " + std::to_string(file.channel_count) + " values); dropped");
+        break;
+      }
       throw Error(ErrorKind::kFormat, where(name, line + 1) + ": frame " + std::to_string(frame) + ": expected " +
                                           std::to_string(file.channel_count) + " channel values, got " +
                                           std::to_string(values.size()));
@@ -254,11 +261,11 @@ BvhFile parse_bvh(std::string_view text, std::string_view name) {
     for (auto v : values) file.values.push_back(detail::parse_number(v, name, line + 1, "a channel value"));
     ++frame;
   }
-  if (frame != file.frames) {
-    throw Error(ErrorKind::kFormat, where(name, static_cast<int>(lines.size())) + ": file truncated: expected " +
-                                        std::to_string(file.frames) + " frames ('Frames:' line " +
-                                        std::to_string(frames_line + 1) + "), got " + std::to_string(frame));
+  if (frame != declared) {
+    file.warnings.push_back(where(name, frames_line + 1) + ": 'Frames: " + std::to_string(declared) + "' but " +
+                            std::to_string(frame) + " frame lines follow; read " + std::to_string(frame));
   }
+  file.frames = frame;
   return file;
 }
 

@@ -19,13 +19,21 @@ std::string lower_extension(const std::filesystem::path& path) {
   return ext;
 }
 
+// The skeleton of an .amc: the .asf named like the file or like a prefix of it up to an underscore
+// (CMU: "01_01.amc" -> "01.asf"; HDM05: "HDM_bd_kick_001_120.amc" -> "HDM_bd.asf"), longest name
+// first, beside the file or in a sibling "asf" folder (HDM05's amc/ + asf/ layout); else the only
+// .asf beside it.
 std::filesystem::path find_asf(const std::filesystem::path& amc) {
   const std::filesystem::path dir = amc.has_parent_path() ? amc.parent_path() : std::filesystem::path(".");
-  // CMU names takes "01_01.amc" with subject skeleton "01.asf".
   const std::string stem = amc.stem().string();
-  std::vector<std::filesystem::path> candidates = {dir / (stem + ".asf")};
-  const auto underscore = stem.find('_');
-  if (underscore != std::string::npos) candidates.push_back(dir / (stem.substr(0, underscore) + ".asf"));
+  std::vector<std::string> names = {stem};
+  for (std::size_t i = stem.size(); i-- > 0;) {
+    if (stem[i] == '_') names.push_back(stem.substr(0, i));
+  }
+  std::vector<std::filesystem::path> candidates;
+  for (const auto& folder : {dir, dir.parent_path() / "asf"}) {
+    for (const auto& name : names) candidates.push_back(folder / (name + ".asf"));
+  }
   for (const auto& c : candidates) {
     if (std::filesystem::exists(c)) return c;
   }
@@ -35,9 +43,9 @@ std::filesystem::path find_asf(const std::filesystem::path& amc) {
     if (lower_extension(entry.path()) == ".asf") all.push_back(entry.path());
   }
   if (all.size() == 1) return all[0];
-  throw Error(ErrorKind::kMissing, amc.filename().string() + ": no skeleton: expected " + candidates.back().filename().string() +
-                                       " beside it or --asf FILE, got " + std::to_string(all.size()) + " .asf files in " +
-                                       dir.string());
+  throw Error(ErrorKind::kMissing, amc.filename().string() + ": no skeleton: expected " + names.back() +
+                                       ".asf (or another prefix of the name) beside it or in ../asf, or --asf FILE; got " +
+                                       std::to_string(all.size()) + " .asf files in " + dir.string());
 }
 
 }  // namespace
@@ -60,7 +68,9 @@ Motion load_motion(const std::filesystem::path& path, const body::BodyModel& bod
     SourceSkeleton source;
     if (ext == ".bvh") {
       local.kind = "bvh";
-      source = source_from_bvh(io::read_bvh(path), source_options);
+      const io::BvhFile bvh = io::read_bvh(path);
+      local.warnings = bvh.warnings;
+      source = source_from_bvh(bvh, source_options);
     } else {
       local.kind = "asf/amc";
       const std::filesystem::path asf_path = options.asf.empty() ? find_asf(path) : options.asf;
@@ -71,6 +81,8 @@ Motion load_motion(const std::filesystem::path& path, const body::BodyModel& bod
     local.flavour = std::string(to_string(local.retarget.flavour));
     local.unit = source.unit_description;
     local.dropped_rest_frame = source.dropped_rest_frame;
+    local.dropped_zero_frames = source.dropped_zero_frames;
+    local.dropped_transient_frames = source.dropped_transient_frames;
   } else if (ext == ".npz") {
     local.kind = "amass";
     local.flavour = "smpl-amass";

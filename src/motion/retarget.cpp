@@ -52,18 +52,70 @@ std::vector<FlavourMapping> make_mappings() {
                       {Joint::kRightWrist, "RightWrist"}, {Joint::kLeftHand, "LFingers"}, {Joint::kRightHand, "RFingers"}}),
                {"LeftCollar", "LeftHip"},
                {"LHipJoint", "RHipJoint", "lowerneck", "lhand", "rhand", "LThumb", "RThumb"}});
-  // CMU ASF: one joint per bone at the bone's start.
-  m.push_back({SkeletonFlavour::kCmuAsf,
-               table({{Joint::kPelvis, "root"},       {Joint::kLeftHip, "lfemur"},      {Joint::kRightHip, "rfemur"},
-                      {Joint::kSpine1, "lowerback"},  {Joint::kLeftKnee, "ltibia"},     {Joint::kRightKnee, "rtibia"},
-                      {Joint::kSpine2, "upperback"},  {Joint::kLeftAnkle, "lfoot"},     {Joint::kRightAnkle, "rfoot"},
-                      {Joint::kSpine3, "thorax"},     {Joint::kLeftFoot, "ltoes"},      {Joint::kRightFoot, "rtoes"},
-                      {Joint::kNeck, "lowerneck"},    {Joint::kLeftCollar, "lclavicle"}, {Joint::kRightCollar, "rclavicle"},
-                      {Joint::kHead, "head"},         {Joint::kLeftShoulder, "lhumerus"}, {Joint::kRightShoulder, "rhumerus"},
-                      {Joint::kLeftElbow, "lradius"}, {Joint::kRightElbow, "rradius"},  {Joint::kLeftWrist, "lwrist"},
-                      {Joint::kRightWrist, "rwrist"}, {Joint::kLeftHand, "lhand"},      {Joint::kRightHand, "rhand"}}),
-               {"lfemur", "lhumerus"},
+  // Acclaim bone names: one joint per bone at the bone's start.
+  auto acclaim = [](std::string_view pelvis, std::string_view neck) {
+    return table({{Joint::kPelvis, pelvis},      {Joint::kLeftHip, "lfemur"},      {Joint::kRightHip, "rfemur"},
+                  {Joint::kSpine1, "lowerback"},  {Joint::kLeftKnee, "ltibia"},     {Joint::kRightKnee, "rtibia"},
+                  {Joint::kSpine2, "upperback"},  {Joint::kLeftAnkle, "lfoot"},     {Joint::kRightAnkle, "rfoot"},
+                  {Joint::kSpine3, "thorax"},     {Joint::kLeftFoot, "ltoes"},      {Joint::kRightFoot, "rtoes"},
+                  {Joint::kNeck, neck},           {Joint::kLeftCollar, "lclavicle"}, {Joint::kRightCollar, "rclavicle"},
+                  {Joint::kHead, "head"},         {Joint::kLeftShoulder, "lhumerus"}, {Joint::kRightShoulder, "rhumerus"},
+                  {Joint::kLeftElbow, "lradius"}, {Joint::kRightElbow, "rradius"},  {Joint::kLeftWrist, "lwrist"},
+                  {Joint::kRightWrist, "rwrist"}, {Joint::kLeftHand, "lhand"},      {Joint::kRightHand, "rhand"}});
+  };
+  // ASF/AMC as read (the ASF reader names the root "root").
+  m.push_back({SkeletonFlavour::kCmuAsf, acclaim("root", "lowerneck"), {"lfemur", "lhumerus"},
                {"lhipjoint", "rhipjoint", "upperneck", "lfingers", "rfingers", "lthumb", "rthumb"}});
+  // BVH conversions with Acclaim names (CMU 16_01): the root is "hip", and the conversion puts
+  // lowerneck at the thorax joint (a zero-length thorax bone), so upperneck stands for the neck.
+  m.push_back({SkeletonFlavour::kCmuAsfBvh, acclaim("hip", "upperneck"), {"lfemur", "lhumerus", "lowerneck"},
+               {"lhipjoint", "rhipjoint", "lowerneck", "lfingers", "rfingers", "lthumb", "rthumb"}});
+  // Lower-case MotionBuilder names (CMU 102_01): as above, with lhip/lknee/lfoot for the leg,
+  // abdomen/chest for the spine and neck1 for the neck (neck sits at the chest's position).
+  m.push_back({SkeletonFlavour::kCmuMotionBuilderLowercase,
+               table({{Joint::kPelvis, "hip"},          {Joint::kLeftHip, "lhip"},          {Joint::kRightHip, "rhip"},
+                      {Joint::kSpine1, "lowerback"},    {Joint::kLeftKnee, "lknee"},        {Joint::kRightKnee, "rknee"},
+                      {Joint::kSpine2, "abdomen"},      {Joint::kLeftAnkle, "lfoot"},       {Joint::kRightAnkle, "rfoot"},
+                      {Joint::kSpine3, "chest"},        {Joint::kLeftFoot, "lefttoebase"},  {Joint::kRightFoot, "righttoebase"},
+                      {Joint::kNeck, "neck1"},          {Joint::kLeftCollar, "lcollar"},    {Joint::kRightCollar, "rcollar"},
+                      {Joint::kHead, "head"},           {Joint::kLeftShoulder, "lshoulder"}, {Joint::kRightShoulder, "rshoulder"},
+                      {Joint::kLeftElbow, "lelbow"},    {Joint::kRightElbow, "relbow"},     {Joint::kLeftWrist, "lhand"},
+                      {Joint::kRightWrist, "rhand"},    {Joint::kLeftHand, "lefthandindex1|leftfingerbase"},
+                      {Joint::kRightHand, "righthandindex1|rightfingerbase"}}),
+               {"lhipjoint"},
+               {"lhipjoint", "rhipjoint", "neck", "leftfingerbase", "rightfingerbase", "lthumb", "rthumb"}});
+  // Daz/Poser (CMU subjects 10-14, 60, 61): one abdomen and one chest joint for SMPL's three spine
+  // joints (spine2 follows spine1), no toe joint (the foot's End Site stands for it), fingers and
+  // eyes ignored. lButtock is a short bone at the hip; the thigh joint is the hip joint.
+  m.push_back({SkeletonFlavour::kDaz,
+               table({{Joint::kPelvis, "hip"},          {Joint::kLeftHip, "lThigh"},        {Joint::kRightHip, "rThigh"},
+                      {Joint::kSpine1, "abdomen"},      {Joint::kLeftKnee, "lShin"},        {Joint::kRightKnee, "rShin"},
+                      {Joint::kLeftAnkle, "lFoot"},     {Joint::kRightAnkle, "rFoot"},
+                      {Joint::kSpine3, "chest"},        {Joint::kLeftFoot, "lToe|lFoot+end"}, {Joint::kRightFoot, "rToe|rFoot+end"},
+                      {Joint::kNeck, "neck"},           {Joint::kLeftCollar, "lCollar"},    {Joint::kRightCollar, "rCollar"},
+                      {Joint::kHead, "head"},           {Joint::kLeftShoulder, "lShldr"},   {Joint::kRightShoulder, "rShldr"},
+                      {Joint::kLeftElbow, "lForeArm"},  {Joint::kRightElbow, "rForeArm"},   {Joint::kLeftWrist, "lHand"},
+                      {Joint::kRightWrist, "rHand"},    {Joint::kLeftHand, "lMid1|lHand+end"},
+                      {Joint::kRightHand, "rMid1|rHand+end"}}),
+               {"lButtock"},
+               {"lButtock", "rButtock", "leftEye", "rightEye", "lThumb1", "lThumb2", "lIndex1", "lIndex2", "lMid2",
+                "lRing1", "lRing2", "lPinky1", "lPinky2", "rThumb1", "rThumb2", "rIndex1", "rIndex2", "rMid2", "rRing1",
+                "rRing2", "rPinky1", "rPinky2"}});
+  // MakeHuman-style rigs (CMU 49_04: 165 joints with face, tongue, finger and toe joints): the body
+  // chain is Daz-like in lower case; the middle toe and middle finger stand for SMPL's foot and hand.
+  m.push_back({SkeletonFlavour::kMakeHuman,
+               table({{Joint::kPelvis, "hip"},          {Joint::kLeftHip, "lhip"},          {Joint::kRightHip, "rhip"},
+                      {Joint::kSpine1, "abdomen"},      {Joint::kLeftKnee, "lknee"},        {Joint::kRightKnee, "rknee"},
+                      {Joint::kLeftAnkle, "lfoot"},     {Joint::kRightAnkle, "rfoot"},
+                      {Joint::kSpine3, "chest"},        {Joint::kLeftFoot, "toe3-1.l|lfoot+end"},
+                      {Joint::kRightFoot, "toe3-1.r|rfoot+end"},
+                      {Joint::kNeck, "neck"},           {Joint::kLeftCollar, "lcollar"},    {Joint::kRightCollar, "rcollar"},
+                      {Joint::kHead, "head"},           {Joint::kLeftShoulder, "lshoulder"}, {Joint::kRightShoulder, "rshoulder"},
+                      {Joint::kLeftElbow, "lelbow"},    {Joint::kRightElbow, "relbow"},     {Joint::kLeftWrist, "lhand"},
+                      {Joint::kRightWrist, "rhand"},    {Joint::kLeftHand, "finger3-1.l|lhand+end"},
+                      {Joint::kRightHand, "finger3-1.r|rhand+end"}}),
+               {"lbuttock"},
+               {"lbuttock", "rbuttock", "neck1"}});
   // SMPL-named skeletons (what robustcap's BVH writer produces).
   std::array<std::string_view, body::kNumJoints> smpl{};
   for (int j = 0; j < body::kNumJoints; ++j) smpl[j] = body::joint_name(j);
@@ -100,6 +152,16 @@ Mat3d triad(const Vec3d& lateral, const Vec3d& up) {
 
 constexpr double kMinBoneM = 1e-6;
 
+// The first mapped joint along j's chain of main children (spine1 -> spine2 -> spine3): a source
+// with fewer spine joints than the body leaves spine2 unmapped, and spine1's bone then points at
+// spine3. -1 when the chain has none.
+int mapped_main_descendant(int j, const std::array<int, body::kNumJoints>& src) {
+  for (int c = main_child(j); c >= 0; c = main_child(c)) {
+    if (src[c] >= 0) return c;
+  }
+  return -1;
+}
+
 template <typename P>
 double leg_length(const P& p, int hip, int knee, int ankle) {
   return (p(knee) - p(hip)).norm() + (p(ankle) - p(knee)).norm();
@@ -112,7 +174,11 @@ std::string_view to_string(SkeletonFlavour flavour) noexcept {
     case SkeletonFlavour::kCmuMotionBuilderV1: return "cmu-motionbuilder-v1";
     case SkeletonFlavour::kCmuMotionBuilderV2: return "cmu-motionbuilder-v2";
     case SkeletonFlavour::kCmu3dsMax: return "cmu-3dsmax";
+    case SkeletonFlavour::kCmuMotionBuilderLowercase: return "cmu-motionbuilder-lowercase";
     case SkeletonFlavour::kCmuAsf: return "cmu-asf";
+    case SkeletonFlavour::kCmuAsfBvh: return "cmu-asf-bvh";
+    case SkeletonFlavour::kDaz: return "daz";
+    case SkeletonFlavour::kMakeHuman: return "makehuman";
     case SkeletonFlavour::kSmpl: return "smpl";
   }
   return "?";
@@ -140,31 +206,52 @@ SkeletonFlavour detect_flavour(const SourceSkeleton& source) {
   std::string tried;
   for (const FlavourMapping& m : flavour_mappings()) {
     std::string missing;
-    auto require = [&](std::string_view name) {
-      if (!name.empty() && source.find(name) < 0) missing += (missing.empty() ? "" : ", ") + std::string(name);
+    auto require = [&](std::string_view entry) {
+      if (!entry.empty() && resolve_source_joint(source, entry) < 0)
+        missing += (missing.empty() ? "" : ", ") + std::string(entry);
     };
-    for (auto name : m.source_joint) require(name);
-    for (auto name : m.signature) require(name);
+    for (auto entry : m.source_joint) require(entry);
+    for (auto entry : m.signature) require(entry);
     if (missing.empty()) return m.flavour;
     tried += "; " + std::string(to_string(m.flavour)) + " lacks " + missing;
   }
   std::string unknown;
-  for (const std::string& name : source.names) {
+  for (int k = 0; k < source.joints(); ++k) {
     bool known = false;
     for (const FlavourMapping& m : flavour_mappings()) {
-      for (auto n : m.source_joint) known = known || (!n.empty() && source.find(n) >= 0 && source.names[source.find(n)] == name);
-      for (auto n : m.ignored) known = known || n == name;
+      for (auto entry : m.source_joint) known = known || (!entry.empty() && resolve_source_joint(source, entry) == k);
+      for (auto name : m.ignored) known = known || source.find(name) == k;
     }
-    if (!known) unknown += (unknown.empty() ? "" : ", ") + name;
+    if (!known) unknown += (unknown.empty() ? "" : ", ") + source.names[k];
   }
   throw Error(ErrorKind::kMissing, source.source + ": unknown skeleton: joints no mapping knows: " +
                                        (unknown.empty() ? std::string("(none)") : unknown) + "; mappings tried" + tried);
 }
 
+int resolve_source_joint(const SourceSkeleton& source, std::string_view entry) {
+  while (!entry.empty()) {
+    const auto bar = entry.find('|');
+    std::string_view name = entry.substr(0, bar);
+    constexpr std::string_view kEnd = "+end";
+    int found = -1;
+    if (name.size() > kEnd.size() && name.substr(name.size() - kEnd.size()) == kEnd) {
+      const int joint = source.find(name.substr(0, name.size() - kEnd.size()));
+      if (joint >= 0 && source.end_sites[joint].norm() > 0) found = source.joints() + joint;
+    } else {
+      found = source.find(name);
+    }
+    if (found >= 0) return found;
+    if (bar == std::string_view::npos) break;
+    entry = entry.substr(bar + 1);
+  }
+  return -1;
+}
+
 std::array<int, body::kNumJoints> map_joints(const SourceSkeleton& source, SkeletonFlavour flavour) {
   const FlavourMapping& m = flavour_mapping(flavour);
   std::array<int, body::kNumJoints> out{};
-  for (int j = 0; j < body::kNumJoints; ++j) out[j] = m.source_joint[j].empty() ? -1 : source.find(m.source_joint[j]);
+  for (int j = 0; j < body::kNumJoints; ++j)
+    out[j] = m.source_joint[j].empty() ? -1 : resolve_source_joint(source, m.source_joint[j]);
   return out;
 }
 
@@ -180,9 +267,12 @@ Motion retarget(const SourceSkeleton& source, const body::BodyModel& body, const
                                            " maps no source joint to " + std::string(body::joint_name(j)));
     }
   }
+  // Source points: the joints, then one end site per joint (index n_src + joint), which stands in
+  // for a missing toe or finger joint; an end site turns with its joint.
   const int n_src = source.joints();
-  std::vector<Vec3d> rest(n_src);
-  source.rest_positions(rest);
+  std::vector<Vec3d> rest(2 * static_cast<std::size_t>(n_src));
+  source.rest_positions(std::span(rest.data(), static_cast<std::size_t>(n_src)));
+  for (int k = 0; k < n_src; ++k) rest[n_src + k] = rest[k] + source.end_sites[k] * source.metres_per_unit;
 
   std::array<Vec3d, body::kNumJoints> body_rest;
   for (int j = 0; j < body::kNumJoints; ++j) body_rest[j] = body.rest_joints()[j].cast<double>();
@@ -193,6 +283,8 @@ Motion retarget(const SourceSkeleton& source, const body::BodyModel& body, const
   std::array<Kind, body::kNumJoints> kind{};
   std::array<Mat3d, body::kNumJoints> align;
   std::array<Vec3d, body::kNumJoints> body_bone_dir;
+  std::array<int, body::kNumJoints> bone_end;  // the body joint the bone of a kBone joint points at
+  bone_end.fill(-1);
   const auto lhip = index(Joint::kLeftHip), rhip = index(Joint::kRightHip), spine3 = index(Joint::kSpine3);
   align[0] = triad(rest[src[lhip]] - rest[src[rhip]], rest[src[spine3]] - rest[src[0]]) *
              triad(body_rest[lhip] - body_rest[rhip], body_rest[spine3] - body_rest[0]).transpose();
@@ -203,9 +295,10 @@ Motion retarget(const SourceSkeleton& source, const body::BodyModel& body, const
       kind[j] = Kind::kUnmapped;
       continue;
     }
-    const int c = main_child(j);
+    const int c = mapped_main_descendant(j, src);
     kind[j] = Kind::kTwistOnly;
-    if (c >= 0 && src[c] >= 0) {
+    if (c >= 0) {
+      bone_end[j] = c;
       const Vec3d source_bone = rest[src[c]] - rest[src[j]];
       const Vec3d body_bone = body_rest[c] - body_rest[j];
       if (source_bone.norm() > kMinBoneM && body_bone.norm() > kMinBoneM) {
@@ -235,12 +328,17 @@ Motion retarget(const SourceSkeleton& source, const body::BodyModel& body, const
   motion.fps = source.fps;
   motion.source = source.source;
   motion.resize(source.frames);
-  std::vector<Mat3d> G_src(n_src);
-  std::vector<Vec3d> P_src(n_src);
+  std::vector<Mat3d> G_src(2 * static_cast<std::size_t>(n_src));
+  std::vector<Vec3d> P_src(2 * static_cast<std::size_t>(n_src));
   std::array<Mat3d, body::kNumJoints> G;
   std::array<Mat3f, body::kNumJoints> G_f, L_f;
   for (int f = 0; f < source.frames; ++f) {
-    source.world_pose(f, G_src, P_src);
+    source.world_pose(f, std::span(G_src.data(), static_cast<std::size_t>(n_src)),
+                      std::span(P_src.data(), static_cast<std::size_t>(n_src)));
+    for (int k = 0; k < n_src; ++k) {
+      G_src[n_src + k] = G_src[k];
+      P_src[n_src + k] = P_src[k] + G_src[k] * (source.end_sites[k] * source.metres_per_unit);
+    }
     for (int j = 0; j < body::kNumJoints; ++j) {
       switch (kind[j]) {
         case Kind::kRoot:
@@ -254,7 +352,7 @@ Motion retarget(const SourceSkeleton& source, const body::BodyModel& body, const
           break;
         case Kind::kBone: {
           const Mat3d guess = G_src[src[j]] * align[j];
-          const Vec3d target = P_src[src[main_child(j)]] - P_src[src[j]];
+          const Vec3d target = P_src[src[bone_end[j]]] - P_src[src[j]];
           G[j] = target.norm() > kMinBoneM ? Mat3d(shortest_arc((guess * body_bone_dir[j]).normalized(),
                                                                 target.normalized()) * guess)
                                            : guess;

@@ -136,35 +136,75 @@ double SourceSkeleton::rest_height_units() const {
   return hi - lo;
 }
 
+bool is_zero_frame(const io::BvhFile& bvh, int frame) {
+  const double* v = bvh.frame(frame);
+  return std::all_of(v, v + bvh.channel_count, [](double x) { return x == 0.0; });
+}
+
 bool is_rest_pose_frame(const io::BvhFile& bvh, int frame) {
-  if (frame + 1 >= bvh.frames) return false;
-  auto nonzero_joints = [&](int f, int& nonzero_channels) {
-    const double* v = bvh.frame(f);
-    int joints = 0;
-    nonzero_channels = 0;
-    for (const io::BvhJoint& j : bvh.joints) {
-      bool any = false;
-      for (std::size_t c = 0; c < j.channels.size(); ++c) {
-        if (io::is_rotation(j.channels[c]) && std::abs(v[j.first_channel + c]) > 1e-6) {
-          any = true;
-          ++nonzero_channels;
-        }
-      }
-      joints += any ? 1 : 0;
-    }
-    return joints;
-  };
-  int rest_channels = 0, next_channels = 0;
-  nonzero_joints(frame, rest_channels);
-  nonzero_joints(frame + 1, next_channels);
-  int rotation_channels = 0;
+  int next = frame + 1;
+  while (next < bvh.frames && is_zero_frame(bvh, next)) ++next;
+  if (next >= bvh.frames || is_zero_frame(bvh, frame)) return false;
+  constexpr double kTurnedDeg = 1.0;  // a channel further than this from its rest value is "posed"
+  constexpr double kJumpDeg = 10.0;   // no captured motion turns this far between two frames
+  const double* rest = bvh.frame(frame);
+  const double* after = bvh.frame(next);
+  int rotation_channels = 0, posed_rest = 0, posed_after = 0, jumps = 0;
   for (const io::BvhJoint& j : bvh.joints) {
-    for (io::BvhChannel c : j.channels) rotation_channels += io::is_rotation(c) ? 1 : 0;
+    for (std::size_t c = 0; c < j.channels.size(); ++c) {
+      if (!io::is_rotation(j.channels[c])) continue;
+      const int k = j.first_channel + static_cast<int>(c);
+      ++rotation_channels;
+      posed_rest += std::abs(rest[k]) > kTurnedDeg ? 1 : 0;
+      posed_after += std::abs(after[k]) > kTurnedDeg ? 1 : 0;
+      jumps += std::abs(after[k] - rest[k]) > kJumpDeg ? 1 : 0;
+    }
   }
-  // Real motion never holds nearly every channel at exactly zero; the rest pose does (CMU's
-  // 01_01.bvh: the hips at -+17 degrees and the upper arms at -+5, everything else 0).
-  const int allowed = std::max(4, rotation_channels / 10);
-  return rest_channels <= allowed && next_channels >= std::max(8, 4 * rest_channels);
+  // A rest pose leaves nearly every channel at zero (CMU's MotionBuilder files pose the hips at
+  // -+17 degrees and the upper arms at -+5; Daz files a few finger joints), and the motion jumps
+  // away from it in one frame: at least three channels by more than 10 degrees, with at least
+  // twice as many channels posed afterwards.
+  const int allowed = std::max(8, rotation_channels * 15 / 100);
+  return posed_rest <= allowed && posed_after >= 2 * std::max(posed_rest, 4) && jumps >= 3;
+}
+
+void SourceOptions::validate() const {
+  if (!(transient_deg_per_s > 0) || !std::isfinite(transient_deg_per_s))
+    throw Error(ErrorKind::kValue, "SourceOptions.transient_deg_per_s: expected > 0, got " + std::to_string(transient_deg_per_s));
+  if (!(max_transient_s >= 0) || !std::isfinite(max_transient_s))
+    throw Error(ErrorKind::kValue, "SourceOptions.max_transient_s: expected >= 0, got " + std::to_string(max_transient_s));
+}
+
+int trim_leading_transient(SourceSkeleton& s, const SourceOptions& options) {
+  const std::size_t n = s.names.size();
+  if (s.frames < 3) return 0;
+  // Largest joint turn between frame f and f + 1.
+  std::vector<double> step(static_cast<std::size_t>(s.frames - 1), 0.0);
+  for (int f = 0; f + 1 < s.frames; ++f) {
+    for (std::size_t j = 0; j < n; ++j) {
+      const Mat3d& a = s.local_rotations[static_cast<std::size_t>(f) * n + j];
+      const Mat3d& b = s.local_rotations[static_cast<std::size_t>(f + 1) * n + j];
+      const double cos_angle = std::clamp(((a.transpose() * b).trace() - 1.0) * 0.5, -1.0, 1.0);
+      step[static_cast<std::size_t>(f)] = std::max(step[static_cast<std::size_t>(f)], std::acos(cos_angle));
+    }
+  }
+  // A transient is faster than the threshold and than four times the clip's median speed: a clip
+  // that is fast throughout (arms swung in circles) keeps its start.
+  std::vector<double> sorted = step;
+  const std::size_t middle = sorted.size() / 2;
+  std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(middle), sorted.end());
+  const double threshold =
+      std::max(options.transient_deg_per_s * std::numbers::pi / 180.0 / s.fps, 4.0 * sorted[middle]);
+  const int max_trim = static_cast<int>(options.max_transient_s * s.fps);
+  int first = 0;
+  while (first < max_trim && first + 2 < s.frames && step[static_cast<std::size_t>(first)] > threshold) ++first;
+  if (first == 0) return 0;
+  s.local_rotations.erase(s.local_rotations.begin(), s.local_rotations.begin() + static_cast<std::ptrdiff_t>(first * n));
+  s.local_translations.erase(s.local_translations.begin(),
+                             s.local_translations.begin() + static_cast<std::ptrdiff_t>(first * n));
+  s.frames -= first;
+  s.dropped_transient_frames = first;
+  return first;
 }
 
 SourceSkeleton source_from_bvh(const io::BvhFile& bvh, const SourceOptions& options) {
@@ -197,17 +237,27 @@ SourceSkeleton source_from_bvh(const io::BvhFile& bvh, const SourceOptions& opti
       }
     }
   }
-  int first = 0;
-  if (!options.keep_rest_frame && bvh.frames > 1 && is_rest_pose_frame(bvh, 0)) {
-    first = 1;
+  // Frames whose every channel is exactly zero are exporter padding (CMU 07_12 frame 1, 09_10
+  // frames 1-4, right after the rest pose), never a pose: they are dropped wherever they are.
+  std::vector<int> kept;
+  kept.reserve(static_cast<std::size_t>(bvh.frames));
+  for (int f = 0; f < bvh.frames; ++f) {
+    if (is_zero_frame(bvh, f)) {
+      ++s.dropped_zero_frames;
+    } else {
+      kept.push_back(f);
+    }
+  }
+  if (!options.keep_rest_frame && kept.size() > 1 && is_rest_pose_frame(bvh, kept[0])) {
+    kept.erase(kept.begin());
     s.dropped_rest_frame = true;
   }
-  s.frames = bvh.frames - first;
+  s.frames = static_cast<int>(kept.size());
   s.local_rotations.resize(static_cast<std::size_t>(s.frames) * n);
   s.local_translations.resize(static_cast<std::size_t>(s.frames) * n);
   const double kDeg = std::numbers::pi / 180.0;
   for (int f = 0; f < s.frames; ++f) {
-    const double* v = bvh.frame(f + first);
+    const double* v = bvh.frame(kept[f]);
     for (std::size_t j = 0; j < n; ++j) {
       const Vec3d angles(v[rotation_channel[j][0]] * kDeg, v[rotation_channel[j][1]] * kDeg,
                          v[rotation_channel[j][2]] * kDeg);
@@ -222,6 +272,7 @@ SourceSkeleton source_from_bvh(const io::BvhFile& bvh, const SourceOptions& opti
     }
   }
   resolve_unit(s, options.unit);
+  if (!options.keep_rest_frame) trim_leading_transient(s, options);
   return s;
 }
 
@@ -297,6 +348,7 @@ SourceSkeleton source_from_asf_amc(const io::AsfSkeleton& asf, const io::AmcMoti
   } else {
     resolve_unit(s, options.unit);
   }
+  if (!options.keep_rest_frame) trim_leading_transient(s, options);
   return s;
 }
 

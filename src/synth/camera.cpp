@@ -189,4 +189,59 @@ Camera random_camera(const RandomCameraOptions& options, std::span<const Vec3f> 
   return camera;
 }
 
+void FramingCameraOptions::validate() const {
+  if (width_px <= 0 || height_px <= 0)
+    throw Error(ErrorKind::kValue, "FramingCameraOptions: expected a positive image size, got " + std::to_string(width_px) +
+                                       "x" + std::to_string(height_px));
+  if (!(focal_px > 0)) throw Error(ErrorKind::kValue, "FramingCameraOptions.focal_px: expected > 0, got " + std::to_string(focal_px));
+  if (!(min_distance_m > 0) || !(distance_step_m > 0) || !(max_distance_m >= min_distance_m))
+    throw Error(ErrorKind::kValue, "FramingCameraOptions: expected 0 < min_distance_m <= max_distance_m and a positive step");
+  if (!(margin > 0 && margin <= 1))
+    throw Error(ErrorKind::kValue, "FramingCameraOptions.margin: expected a value in (0, 1], got " + std::to_string(margin));
+}
+
+Camera framing_camera(std::span<const Vec3f> joints_world, const Mat3f& world_R_root0,
+                      const FramingCameraOptions& options) {
+  options.validate();
+  constexpr int kJoints = 24;
+  if (joints_world.size() < kJoints || joints_world.size() % kJoints != 0)
+    throw Error(ErrorKind::kValue, "framing_camera: expected frames x 24 joints, got " + std::to_string(joints_world.size()));
+  const std::size_t frames = joints_world.size() / kJoints;
+  Vec3f centre = Vec3f::Zero();
+  for (std::size_t t = 0; t < frames; ++t) centre += joints_world[t * kJoints];
+  centre /= static_cast<float>(frames);
+  Vec3f facing = world_R_root0 * Vec3f::UnitZ();
+  facing.y() = 0.0f;
+  if (facing.norm() < 1e-3f) facing = Vec3f::UnitZ();  // lying down at frame 0: any side will do
+  facing.normalize();
+
+  Camera camera;
+  camera.K = intrinsics_for_image(options.width_px, options.height_px, options.focal_px);
+  camera.width_px = options.width_px;
+  camera.height_px = options.height_px;
+  // Camera axes in the world (OpenCV): z forward = toward the subject, y down, x = y cross z.
+  const Vec3f z_axis = -facing;
+  const Vec3f y_axis(0.0f, -1.0f, 0.0f);
+  camera.camera_R_world.row(0) = y_axis.cross(z_axis);
+  camera.camera_R_world.row(1) = y_axis;
+  camera.camera_R_world.row(2) = z_axis;
+
+  const float half_w = options.margin * static_cast<float>(options.width_px / 2.0 / options.focal_px);
+  const float half_h = options.margin * static_cast<float>(options.height_px / 2.0 / options.focal_px);
+  for (float distance = options.min_distance_m;; distance += options.distance_step_m) {
+    camera.camera_t_world = -(camera.camera_R_world * (centre + facing * distance));
+    bool inside = true;
+    for (const Vec3f& p_world : joints_world) {
+      const Vec3f p = camera.to_camera(p_world);
+      if (p.z() < 1.0f || std::abs(p.x() / p.z()) > half_w || std::abs(p.y() / p.z()) > half_h) {
+        inside = false;
+        break;
+      }
+    }
+    if (inside || distance + options.distance_step_m > options.max_distance_m) break;
+  }
+  camera.validate();
+  return camera;
+}
+
 }  // namespace robustcap::synth

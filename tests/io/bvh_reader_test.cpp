@@ -1,7 +1,10 @@
 // BVH reader/writer: structure, values, CRLF, round trip, the CMU clips and every malformed case.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include <string>
+#include <vector>
 
 #include "robustcap/base/error.h"
 #include "robustcap/io/bvh.h"
@@ -115,10 +118,47 @@ INSTANTIATE_TEST_SUITE_P(
         BrokenCase{"non_numeric.bvh", ErrorKind::kFormat, "non_numeric.bvh:34:", "got 'two'"},
         BrokenCase{"nan_value.bvh", ErrorKind::kValue, "nan_value.bvh:34:", "expected a finite number"},
         BrokenCase{"zero_frame_time.bvh", ErrorKind::kValue, "zero_frame_time.bvh:32:", "expected a frame time > 0"},
-        BrokenCase{"frame_count_mismatch.bvh", ErrorKind::kFormat, "frame_count_mismatch.bvh:35:",
-                   "frame count disagrees"},
-        BrokenCase{"truncated_frames.bvh", ErrorKind::kFormat, "truncated_frames.bvh:", "expected 3 frames"},
         BrokenCase{"truncated_hierarchy.bvh", ErrorKind::kFormat, "truncated_hierarchy.bvh:", "truncated"}));
+
+// Files that are off in a way whose intent is clear are read as the data says, with a warning that
+// names the file and line (data/motion/quirks/README.md).
+struct QuirkCase {
+  const char* file;
+  int frames;
+  std::vector<std::string> warnings;  // substrings, one per expected warning, in order
+};
+
+class BvhQuirk : public ::testing::TestWithParam<QuirkCase> {};
+
+TEST_P(BvhQuirk, ReadAsTheDataSaysWithAWarning) {
+  const QuirkCase& c = GetParam();
+  const BvhFile f = read_bvh(kData + "quirks/" + c.file);
+  EXPECT_EQ(f.frames, c.frames);
+  ASSERT_EQ(f.values.size(), static_cast<std::size_t>(f.frames) * f.channel_count);
+  const BvhFile tiny = read_bvh(kData + "tiny.bvh");
+  // Every frame that was read holds the values of tiny.bvh's frame.
+  for (int t = 0; t < std::min(f.frames, tiny.frames); ++t)
+    for (int k = 0; k < f.channel_count; ++k) EXPECT_EQ(f.frame(t)[k], tiny.frame(t)[k]) << "frame " << t << " value " << k;
+  ASSERT_EQ(f.warnings.size(), c.warnings.size());
+  for (std::size_t i = 0; i < c.warnings.size(); ++i) {
+    EXPECT_NE(f.warnings[i].find(c.file), std::string::npos) << f.warnings[i];
+    EXPECT_NE(f.warnings[i].find(c.warnings[i]), std::string::npos) << f.warnings[i];
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Cases, BvhQuirk,
+    ::testing::Values(QuirkCase{"frame_count_more.bvh", 3, {":31: 'Frames: 2' but 3 frame lines follow"}},
+                      QuirkCase{"frame_count_fewer.bvh", 2, {":31: 'Frames: 3' but 2 frame lines follow"}},
+                      QuirkCase{"last_line_cut.bvh", 2,
+                                {":35: last frame line cut short (9 of 15 values)", "'Frames: 3' but 2 frame lines"}},
+                      QuirkCase{"tabs_crlf_latin1.bvh", 3, {}}));
+
+TEST(BvhReader, KeepsLatin1NamesAsTheirBytes) {
+  const BvhFile f = read_bvh(kData + "quirks/tabs_crlf_latin1.bvh");
+  EXPECT_EQ(f.joints[0].name, "H\xfc" "fte");
+  EXPECT_EQ(f.joints[1].name, "Chest");
+}
 
 TEST(BvhReader, MissingFileIsAnIoError) {
   try {

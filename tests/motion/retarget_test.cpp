@@ -23,7 +23,9 @@ const std::string kData = ROBUSTCAP_TEST_DATA_DIR "/motion/";
 const std::string kCmu = ROBUSTCAP_SOURCE_DIR "/data/cmu/";
 constexpr double kDeg = std::numbers::pi / 180.0;
 
+// data/cmu clips by name; "*_start.bvh" are the corpus excerpts of tests/data/motion/corpus.
 SourceSkeleton load_source(const std::string& file, SourceOptions options = {}) {
+  if (file.ends_with("_start.bvh")) return source_from_bvh(io::read_bvh(kData + "corpus/" + file), options);
   if (file.ends_with(".amc")) {
     const std::string asf = file.substr(0, file.find('_')) + ".asf";
     const io::AsfSkeleton s = io::read_asf(kCmu + asf);
@@ -118,11 +120,77 @@ TEST(SourceSkeleton, DropsOnlyTheMotionBuilderRestFrame) {
   }
 }
 
+// CMU 07_12 and 09_10 hold all-zero frames right after the T-pose (the corpus README): they are
+// dropped, and the T-pose is still recognised across them.
+TEST(SourceSkeleton, DropsAllZeroFramesAndTheRestPoseBeforeThem) {
+  for (const auto& [clip, zeros] : {std::pair{"07_12_start.bvh", 1}, std::pair{"09_10_start.bvh", 4}}) {
+    SCOPED_TRACE(clip);
+    const io::BvhFile f = io::read_bvh(kData + "corpus/" + clip);
+    ASSERT_FALSE(is_zero_frame(f, 0));
+    for (int k = 1; k <= zeros; ++k) EXPECT_TRUE(is_zero_frame(f, k));
+    EXPECT_FALSE(is_zero_frame(f, zeros + 1));
+    EXPECT_TRUE(is_rest_pose_frame(f, 0));
+    const SourceSkeleton s = source_from_bvh(f);
+    EXPECT_EQ(s.dropped_zero_frames, zeros);
+    EXPECT_TRUE(s.dropped_rest_frame);
+    EXPECT_EQ(s.frames, f.frames - zeros - 1);
+    // The first frame kept is the first captured one: its root position is the file's.
+    std::vector<Mat3d> G(s.joints());
+    std::vector<Vec3d> P(s.joints());
+    s.world_pose(0, G, P);
+    EXPECT_NEAR(P[0].x(), f.frame(zeros + 1)[0] * s.metres_per_unit, 1e-12);
+  }
+}
+
+// Daz and MakeHuman conversions ramp from the rest pose into the first pose over a few frames at
+// 20-40 degrees per frame; those frames are dropped, the motion after them is kept whole.
+TEST(SourceSkeleton, TrimsTheRampFromTheRestPose) {
+  for (const auto& [clip, ramp] : {std::pair{"10_04_start.bvh", 5}, std::pair{"60_01_start.bvh", 3},
+                                   std::pair{"49_04_start.bvh", 3}}) {
+    SCOPED_TRACE(clip);
+    SourceOptions keep;
+    keep.keep_rest_frame = true;
+    const SourceSkeleton all = load_source(clip, keep);
+    const SourceSkeleton s = load_source(clip);
+    EXPECT_EQ(s.dropped_transient_frames, ramp);
+    EXPECT_EQ(s.frames + ramp + (s.dropped_rest_frame ? 1 : 0), all.frames);
+    // What is left turns no joint faster than 900 degrees per second (the ramps turn 1800-4800), and is the
+    // tail of the untrimmed motion.
+    const int n = s.joints();
+    for (int f = 0; f + 1 < std::min(s.frames, 10); ++f) {
+      for (int j = 0; j < n; ++j) {
+        const Mat3d d = s.local_rotations[f * n + j].transpose() * s.local_rotations[(f + 1) * n + j];
+        EXPECT_LT(std::acos(std::clamp((d.trace() - 1) / 2, -1.0, 1.0)) * s.fps / kDeg, 900.0) << s.names[j];
+      }
+    }
+    EXPECT_TRUE(s.local_rotations[0].isApprox(all.local_rotations[(all.frames - s.frames) * n], 1e-12));
+  }
+  // A clip that is fast throughout keeps its start (four times its median speed is the bar).
+  SourceOptions options;
+  options.transient_deg_per_s = 1.0;
+  EXPECT_EQ(load_source("131_01.bvh", options).dropped_transient_frames, 0);
+}
+
 TEST(Flavour, DetectedFromNames) {
   EXPECT_EQ(detect_flavour(load_source("01_01.bvh")), SkeletonFlavour::kCmuMotionBuilderV1);
   EXPECT_EQ(detect_flavour(load_source("02_01.bvh")), SkeletonFlavour::kCmuMotionBuilderV2);
   EXPECT_EQ(detect_flavour(load_source("131_01.bvh")), SkeletonFlavour::kCmu3dsMax);
   EXPECT_EQ(detect_flavour(load_source("11_01.amc")), SkeletonFlavour::kCmuAsf);
+  // The other flavours of the CMU corpus (tests/data/motion/corpus/README.md).
+  EXPECT_EQ(detect_flavour(load_source("10_04_start.bvh")), SkeletonFlavour::kDaz);
+  EXPECT_EQ(detect_flavour(load_source("60_01_start.bvh")), SkeletonFlavour::kDaz);
+  EXPECT_EQ(detect_flavour(load_source("49_04_start.bvh")), SkeletonFlavour::kMakeHuman);
+  EXPECT_EQ(detect_flavour(load_source("102_01_start.bvh")), SkeletonFlavour::kCmuMotionBuilderLowercase);
+  EXPECT_EQ(detect_flavour(load_source("16_01_start.bvh")), SkeletonFlavour::kCmuAsfBvh);
+  // Daz has no toe joint: the foot's End Site stands for it; MakeHuman's middle toe does.
+  const SourceSkeleton daz = load_source("10_04_start.bvh");
+  const auto daz_map = map_joints(daz, SkeletonFlavour::kDaz);
+  EXPECT_EQ(daz_map[body::index(body::Joint::kLeftFoot)], daz.joints() + daz.find("lFoot"));
+  EXPECT_EQ(daz_map[body::index(body::Joint::kSpine2)], -1);
+  EXPECT_EQ(daz.names[daz_map[body::index(body::Joint::kLeftHip)]], "lThigh");
+  const SourceSkeleton makehuman = load_source("49_04_start.bvh");
+  EXPECT_EQ(makehuman.names[map_joints(makehuman, SkeletonFlavour::kMakeHuman)[body::index(body::Joint::kRightFoot)]],
+            "toe3-1.r");
   // In 3ds Max files LeftShoulder is the upper arm, in MotionBuilder files the collar.
   const SourceSkeleton max = load_source("131_01.bvh");
   const auto max_map = map_joints(max, SkeletonFlavour::kCmu3dsMax);
@@ -185,7 +253,8 @@ TEST_P(RetargetClip, LimbBonesFollowTheSourceBones) {
       {Joint::kLeftHip, Joint::kLeftKnee},       {Joint::kRightHip, Joint::kRightKnee},        // thighs
       {Joint::kLeftKnee, Joint::kLeftAnkle},     {Joint::kRightKnee, Joint::kRightAnkle},      // shins
       {Joint::kSpine1, Joint::kSpine2},          {Joint::kSpine2, Joint::kSpine3},             // spine
-      {Joint::kSpine3, Joint::kNeck},            {Joint::kNeck, Joint::kHead}};                // neck
+      {Joint::kSpine3, Joint::kNeck},            {Joint::kNeck, Joint::kHead},                 // neck
+      {Joint::kSpine1, Joint::kSpine3}};
   std::vector<Mat3d> G(source.joints());
   std::vector<Vec3d> P(source.joints());
   double worst_deg = 0;
@@ -193,6 +262,10 @@ TEST_P(RetargetClip, LimbBonesFollowTheSourceBones) {
     source.world_pose(f, G, P);
     const Vec3f* J = posed.joints.data() + f * body::kNumJoints;
     for (auto [a, b] : bones) {
+      // A joint the source has no counterpart of (Daz's single abdomen for spine1 and spine2) or
+      // that stands on an End Site has no source bone to compare with.
+      const int sa = map[body::index(a)], sb = map[body::index(b)];
+      if (sa < 0 || sb < 0 || sa >= source.joints() || sb >= source.joints()) continue;
       const Vec3d body_dir = (J[body::index(b)] - J[body::index(a)]).cast<double>().normalized();
       const Vec3d src_dir = (P[map[body::index(b)]] - P[map[body::index(a)]]).normalized();
       worst_deg = std::max(worst_deg, std::acos(std::clamp(body_dir.dot(src_dir), -1.0, 1.0)) / kDeg);
@@ -205,7 +278,9 @@ TEST_P(RetargetClip, LimbBonesFollowTheSourceBones) {
 
 INSTANTIATE_TEST_SUITE_P(Cmu, RetargetClip,
                          ::testing::Values("01_01.bvh", "02_01.bvh", "05_06.bvh", "131_01.bvh", "131_02.bvh",
-                                           "131_03.bvh", "01_01.amc", "11_01.amc"),
+                                           "131_03.bvh", "01_01.amc", "11_01.amc", "10_04_start.bvh",
+                                           "60_01_start.bvh", "49_04_start.bvh", "102_01_start.bvh",
+                                           "16_01_start.bvh", "07_12_start.bvh", "09_10_start.bvh"),
                          [](const auto& info) {
                            std::string n = info.param;
                            std::replace(n.begin(), n.end(), '.', '_');

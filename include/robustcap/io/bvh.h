@@ -41,6 +41,7 @@ struct BvhFile {
   double frame_time_s = 1.0 / 120; // "Frame Time:"
   int frames = 0;
   std::vector<double> values;      // frames * channel_count, frame-major, as written
+  std::vector<std::string> warnings;  // what was off but read anyway ("f.bvh:32: 'Frames: 90' but 88 frame lines ...")
 
   double fps() const noexcept { return 1.0 / frame_time_s; }
   const double* frame(int f) const noexcept { return values.data() + static_cast<std::size_t>(f) * channel_count; }
@@ -49,7 +50,10 @@ struct BvhFile {
 };
 
 // Parses BVH text; `name` names the source in messages. Throws robustcap::Error (kFormat for syntax,
-// truncation and frame count mismatches, kValue for NaN/infinite values or a frame time <= 0).
+// a truncated hierarchy or a frame line with the wrong number of values, kValue for NaN/infinite
+// values or a frame time <= 0). Read the way Blender reads them, with a line in `warnings`: a
+// 'Frames:' count that disagrees with the data lines (the data lines win) and a last frame line
+// cut short (dropped). Tabs, CRLF line ends and non-UTF-8 bytes in names or comments are fine.
 BvhFile parse_bvh(std::string_view text, std::string_view name);
 BvhFile read_bvh(const std::filesystem::path& path);
 

@@ -3,6 +3,7 @@
 // .npz (AMASS layout) in; .bvh (the 24-joint body) and .npz (AMASS layout) out.
 #include <filesystem>
 #include <string>
+#include <vector>
 
 #include "robustcap/body/body_model.h"
 #include "robustcap/io/bvh.h"
@@ -26,6 +27,9 @@ struct LoadReport {
   std::string flavour;         // skeleton flavour (retargeted files), "smpl-amass" for AMASS
   std::string unit;            // unit description (retargeted files)
   bool dropped_rest_frame = false;
+  int dropped_zero_frames = 0;        // all-zero (exporter padding) frames removed
+  int dropped_transient_frames = 0;   // leading rest-to-pose ramp frames removed
+  std::vector<std::string> warnings;  // what was off in the file but read anyway, one line each
   RetargetReport retarget;
 };
 

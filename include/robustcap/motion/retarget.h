@@ -19,11 +19,24 @@
 
 namespace robustcap::motion {
 
-enum class SkeletonFlavour : std::uint8_t { kCmuMotionBuilderV1, kCmuMotionBuilderV2, kCmu3dsMax, kCmuAsf, kSmpl };
+enum class SkeletonFlavour : std::uint8_t {
+  kCmuMotionBuilderV1,         // CMU's MotionBuilder conversions (Hips, LeftUpLeg, ..., LFingers)
+  kCmuMotionBuilderV2,         // the same with LeftHandIndex1 fingers
+  kCmuMotionBuilderLowercase,  // lower-case MotionBuilder names (hip, lhip, lknee, lefttoebase, ...)
+  kCmu3dsMax,                  // 3ds Max conversions (LeftHip, LeftKnee, Chest2, LeftCollar, ...)
+  kCmuAsf,                     // Acclaim bone names from ASF/AMC (root, lfemur, ltibia, lhumerus, ...)
+  kCmuAsfBvh,                  // Acclaim bone names in a BVH conversion (hip, lfemur, ..., upperneck as the neck)
+  kDaz,                        // Daz/Poser (hip, abdomen, chest, lCollar, lShldr, lThigh, lShin, ...)
+  kMakeHuman,                  // MakeHuman-style with face and finger joints (lbuttock, lhip, toe3-1.l, ...)
+  kSmpl,                       // SMPL joint names (what robustcap's BVH writer produces)
+};
 std::string_view to_string(SkeletonFlavour flavour) noexcept;  // "cmu-motionbuilder-v1", ...
 
 // One named table per flavour: the source joint for each body joint ("" = unmapped) and extra
 // names that must be present to tell the flavour apart (v1 and v2 differ only in finger names).
+// Names are matched case-insensitively. An entry may list alternatives ("root|hip": the first one
+// present is used) and may name a joint's end site ("lFoot+end": where the joint's End Site sits,
+// for skeletons without a toe joint).
 struct FlavourMapping {
   SkeletonFlavour flavour;
   std::array<std::string_view, body::kNumJoints> source_joint;
@@ -36,7 +49,11 @@ const FlavourMapping& flavour_mapping(SkeletonFlavour flavour);
 // The first flavour whose names are all present (case-insensitive). Throws kMissing naming the
 // skeleton's unknown joints and, per flavour tried, the names it lacked.
 SkeletonFlavour detect_flavour(const SourceSkeleton& source);
-// Source joint index per body joint (-1 = unmapped).
+// The source point a mapping entry names: the first alternative present, a joint index or, for
+// "NAME+end", source.joints() + NAME's index when that joint has an End Site; -1 when none is.
+int resolve_source_joint(const SourceSkeleton& source, std::string_view entry);
+// Source joint index per body joint (-1 = unmapped). An end-site entry ("lFoot+end") maps to
+// source.joints() + the joint's index.
 std::array<int, body::kNumJoints> map_joints(const SourceSkeleton& source, SkeletonFlavour flavour);
 
 struct RetargetOptions {

@@ -32,8 +32,10 @@ LengthUnit guess_length_unit(double height_units) noexcept;
 
 struct SourceOptions {
   LengthUnit unit = LengthUnit::kAuto;  // file length unit; kAuto guesses from the skeleton's size
-  bool keep_rest_frame = false;         // keep a MotionBuilder rest-pose first frame instead of dropping it
-  void validate() const {}              // every combination is valid
+  bool keep_rest_frame = false;         // keep every frame: no rest-pose or leading-transient trimming
+  double transient_deg_per_s = 600.0;   // a joint turning faster than this at the start is a transient
+  double max_transient_s = 0.5;         // at most this much of the start is trimmed as a transient
+  void validate() const;                // throws kValue for a non-positive threshold
 };
 
 struct SourceSkeleton {
@@ -48,7 +50,9 @@ struct SourceSkeleton {
   std::vector<Vec3d> local_translations;  // frames * joints: offset from the parent, file units
   double metres_per_unit = 1.0;
   std::string unit_description;         // "cmu (guessed)", "metres (given)", ...
-  bool dropped_rest_frame = false;      // a MotionBuilder rest-pose first frame was removed
+  bool dropped_rest_frame = false;      // a rest-pose (T-pose) first frame was removed
+  int dropped_zero_frames = 0;          // frames whose every channel was exactly zero, removed
+  int dropped_transient_frames = 0;     // leading frames of a transient removed (trim_leading_transient)
 
   int joints() const noexcept { return static_cast<int>(names.size()); }
   // Case-insensitive name lookup; -1 when absent.
@@ -61,10 +65,21 @@ struct SourceSkeleton {
   double rest_height_units() const;
 };
 
-// True when frame `frame` is a MotionBuilder rest pose: every rotation channel exactly zero except a
-// few (at most max(4, 10%); CMU's conversions pose the hips at about +-17 degrees and the upper arms
-// at +-5), while the next frame has at least four times as many non-zero rotation channels.
+// True when every channel of the frame (positions included) is exactly zero: exporter padding.
+bool is_zero_frame(const io::BvhFile& bvh, int frame);
+// True when frame `frame` is a rest pose (T-pose) the motion jumps away from: at most max(8, 15%) of
+// the rotation channels are more than 1 degree from zero (CMU's MotionBuilder conversions pose the
+// hips at about +-17 degrees and the upper arms at +-5, Daz files a few finger joints), while the
+// next frame that is not all zero has at least twice as many such channels (and at least 8) and
+// at least three channels jump by more than 10 degrees, which captured motion never does.
 bool is_rest_pose_frame(const io::BvhFile& bvh, int frame);
+
+// Drops the leading frames where some joint turns faster than options.transient_deg_per_s, and
+// faster than four times the clip's median speed, between consecutive frames (at most
+// options.max_transient_s of them): the ramp from a rest pose into the
+// first captured pose that some exporters write (CMU's Daz conversions: 4-5 frames at 20-25 degrees
+// per frame, at 120 fps). Returns the number dropped (also in s.dropped_transient_frames).
+int trim_leading_transient(SourceSkeleton& s, const SourceOptions& options);
 
 // Throws robustcap::Error (kUnsupported) for a joint whose rotation channels are not one of each axis.
 SourceSkeleton source_from_bvh(const io::BvhFile& bvh, const SourceOptions& options = {});

@@ -69,6 +69,26 @@ struct RandomCameraOptions {
   void validate() const;
 };
 
+// A fixed, level camera as a user sets up a webcam: on the side the subject faces at frame 0, at
+// the subject's mean root height, looking horizontally at the mean root position, moved back from
+// min_distance_m in steps until every given joint of every frame projects inside `margin` of the
+// image (or max_distance_m is reached). `demo`, `benchmark` and the evaluation suites use it.
+struct FramingCameraOptions {
+  int width_px = 1920;              // image size
+  int height_px = 1080;
+  double focal_px = 1000.0;         // principal point at the image centre
+  float min_distance_m = 4.0f;      // a typical webcam-to-person distance in the paper's setups
+  float distance_step_m = 0.5f;
+  float max_distance_m = 30.0f;
+  float margin = 0.9f;              // joints stay within this fraction of the half-image
+  // Throws robustcap::Error(kValue) naming the field.
+  void validate() const;
+};
+// `joints_world`: frames x 24 joint positions (Y-up world); `world_R_root0`: the root orientation at
+// frame 0 (SMPL's body faces its root frame's +z). Throws kValue for an empty joint list.
+Camera framing_camera(std::span<const Vec3f> joints_world, const Mat3f& world_R_root0,
+                      const FramingCameraOptions& options = {});
+
 // Spec §6.7 steps 2 and 4 as one camera in the motion's own world: positions are taken relative to
 // `world_origin` (the first-frame root of the whole sequence, step 1), so
 // p_camera = R_CW (p_world - world_origin) + tau. `joints_world` are the joints whose minimum camera
