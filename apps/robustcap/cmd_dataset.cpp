@@ -1,20 +1,26 @@
-// robustcap dataset build: training shards (docs/shards.md) from a folder of motion files.
+// robustcap dataset build: training shards (docs/shards.md) from a folder tree of motion files.
+#include <fnmatch.h>
+#include <sys/resource.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <optional>
+#include <sstream>
 #include <string>
 #include <vector>
 
 #include "command_registry.h"
+#include "progress_bar.h"
 #include "robustcap/base/error.h"
 #include "robustcap/body/body_model.h"
 #include "robustcap/motion/motion_file.h"
-#include "robustcap/motion/resample.h"
 #include "robustcap/synth/shards.h"
 
 namespace robustcap::cli {
 namespace {
+
+namespace fs = std::filesystem;
 
 struct DatasetArgs {
   std::string input;
@@ -23,40 +29,59 @@ struct DatasetArgs {
   int clips_per_shard = 256;
   std::uint64_t seed = 0;
   bool mirror = false;
+  int copies = 1;
+  std::vector<double> speed = {1.0, 1.0};
+  bool imu_noise = false;
+  double vision_failures = 0.0;
+  std::string exclude;
+  int threads = 0;
   std::string confidence_bank;
   std::string body;
   bool quiet = false;
 };
 
-bool is_motion_file(const std::filesystem::path& p) {
+bool is_motion_file(const fs::path& p) {
   std::string ext = p.extension().string();
   std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
   return ext == ".bvh" || ext == ".amc" || ext == ".npz";
 }
 
-void print_progress(const synth::DatasetProgress& p, std::chrono::steady_clock::time_point start, bool done) {
-  const double fraction = p.files_total > 0 ? static_cast<double>(p.files_done) / p.files_total : 1.0;
-  const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  const double eta = fraction > 0 ? elapsed * (1.0 - fraction) / fraction : 0.0;
-  constexpr int kWidth = 30;
-  const int filled = static_cast<int>(fraction * kWidth + 0.5);
-  std::fprintf(stderr, "\r[%s%s] %3.0f%%  %d/%d files  %d clips  ETA %.0fs ", std::string(filled, '#').c_str(),
-               std::string(kWidth - filled, '.').c_str(), 100.0 * fraction, p.files_done, p.files_total, p.clips,
-               eta);
-  if (done) std::fprintf(stderr, "\n");
+std::vector<std::string> split_commas(const std::string& text) {
+  std::vector<std::string> out;
+  std::stringstream ss(text);
+  std::string part;
+  while (std::getline(ss, part, ','))
+    if (!part.empty()) out.push_back(part);
+  return out;
+}
+
+double peak_memory_mb() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return usage.ru_maxrss / 1024.0;  // Linux reports KiB
 }
 
 int run_build(const DatasetArgs& args) {
-  const std::filesystem::path input(args.input);
-  if (!std::filesystem::is_directory(input)) {
+  const auto start = std::chrono::steady_clock::now();
+  const fs::path input(args.input);
+  if (!fs::is_directory(input)) {
     throw Error(ErrorKind::kIo, args.input + ": expected a folder of motion files, got " +
-                                    (std::filesystem::exists(input) ? "a file" : "nothing (it does not exist)"));
+                                    (fs::exists(input) ? "a file" : "nothing (it does not exist)"));
   }
-  std::vector<std::filesystem::path> files;
-  for (const auto& entry : std::filesystem::recursive_directory_iterator(input)) {
-    if (entry.is_regular_file() && is_motion_file(entry.path())) files.push_back(entry.path());
+  const std::vector<std::string> excluded = split_commas(args.exclude);
+  std::vector<fs::path> files;
+  int excluded_count = 0;
+  for (const auto& entry : fs::recursive_directory_iterator(input, fs::directory_options::follow_directory_symlink)) {
+    if (!entry.is_regular_file() || !is_motion_file(entry.path())) continue;
+    const std::string stem = entry.path().stem().string();
+    if (std::any_of(excluded.begin(), excluded.end(),
+                    [&](const std::string& pattern) { return fnmatch(pattern.c_str(), stem.c_str(), 0) == 0; })) {
+      ++excluded_count;
+      continue;
+    }
+    files.push_back(entry.path());
   }
-  std::sort(files.begin(), files.end());  // the seed's clips must not depend on directory order
+  std::sort(files.begin(), files.end());  // the shards must not depend on directory order
   if (files.empty()) throw Error(ErrorKind::kMissing, args.input + ": expected .bvh, .amc or .npz motion files, got none");
 
   synth::ShardOptions options;
@@ -64,32 +89,73 @@ int run_build(const DatasetArgs& args) {
   options.clips_per_shard = args.clips_per_shard;
   options.seed = args.seed;
   options.mirror = args.mirror;
+  options.augment.copies = args.copies;
+  if (args.speed.size() != 2) throw Error(ErrorKind::kUsage, "--speed: expected MIN,MAX (e.g. 0.8,1.25)");
+  options.augment.speed_min = args.speed[0];
+  options.augment.speed_max = args.speed[1];
+  options.augment.imu_noise = args.imu_noise;
+  options.augment.vision_failure_share = args.vision_failures;
   options.validate();
   const body::BodyModel model =
       args.body.empty() ? body::BodyModel::default_body() : body::BodyModel::load_smpl_npz(args.body);
   std::optional<synth::ConfidenceBank> bank;
   if (!args.confidence_bank.empty()) bank = synth::ConfidenceBank::load_npy(args.confidence_bank);
 
-  const auto load = [&](const std::filesystem::path& path) {
-    motion::Motion m = motion::load_motion(path, model);
-    if (std::abs(m.fps - options.expected_fps) > 1e-6) m = motion::resample(m, options.expected_fps);
-    return m;
+  const auto load = [&](const fs::path& path) {
+    motion::LoadReport report;
+    synth::LoadedMotion loaded;
+    loaded.motion = motion::load_motion(path, model, {}, &report);
+    loaded.flavour = report.flavour;
+    loaded.warnings = report.warnings;
+    return loaded;
   };
-  const auto start = std::chrono::steady_clock::now();
-  const auto progress = synth::build_dataset(
-      files, load, model, bank ? &*bank : nullptr, args.output, options,
-      [&](const synth::DatasetProgress& p) {
-        if (!args.quiet) print_progress(p, start, false);
-      },
-      [&](const std::filesystem::path&, const std::string& why) {
-        if (!args.quiet) std::fprintf(stderr, "\rdataset: skipped %s\n", why.c_str());
-      });
   if (!args.quiet) {
-    print_progress(progress, start, true);
-    std::fprintf(stderr, "dataset: %d clips of up to %d frames from %d of %d files -> %s\n", progress.clips, args.clip,
-                 progress.files_total - progress.skipped, progress.files_total, args.output.c_str());
+    std::fprintf(stderr, "dataset: %zu motion files under %s%s; %d pass%s%s%s%s%s\n", files.size(), args.input.c_str(),
+                 excluded_count ? (" (" + std::to_string(excluded_count) + " excluded)").c_str() : "", args.copies,
+                 args.copies == 1 ? "" : "es", args.mirror ? ", mirrored" : "",
+                 args.copies > 1 && args.speed[1] > args.speed[0]
+                     ? (", speed " + std::to_string(args.speed[0]).substr(0, 4) + "-" + std::to_string(args.speed[1]).substr(0, 4)).c_str()
+                     : "",
+                 args.copies > 1 && args.imu_noise ? ", IMU errors" : "",
+                 args.copies > 1 && args.vision_failures > 0
+                     ? (", detector failures on " + std::to_string(static_cast<int>(100 * args.vision_failures)) + "% of clips").c_str()
+                     : "");
   }
-  if (progress.clips == 0) {
+  ProgressBar bar("files", !args.quiet);
+  std::vector<std::string> skipped;
+  synth::DatasetCallbacks callbacks;
+  callbacks.on_progress = [&](const synth::DatasetProgress& p) {
+    bar.update(p.files_done, p.files_total, std::to_string(p.clips) + " clips");
+  };
+  callbacks.on_skip = [&](const fs::path&, const std::string& why) {
+    skipped.push_back(why);
+    if (!args.quiet) {
+      bar.interrupt();
+      std::fprintf(stderr, "dataset: skipped %s\n", why.c_str());
+    }
+  };
+  callbacks.on_warning = [&](const fs::path&, const std::string& warning) {
+    if (!args.quiet) {
+      bar.interrupt();
+      std::fprintf(stderr, "dataset: warning: %s\n", warning.c_str());
+    }
+  };
+  const synth::DatasetProgress p =
+      synth::build_dataset(files, load, model, bank ? &*bank : nullptr, args.output, options, callbacks, args.threads);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  if (!args.quiet) {
+    std::string flavours;
+    for (const auto& [name, count] : p.flavours) flavours += (flavours.empty() ? "" : ", ") + name + " " + std::to_string(count);
+    std::fprintf(stderr,
+                 "dataset: read %d of %d motion files (%.1f min of motion at 60 fps; %s), skipped %d, %d warnings\n"
+                 "dataset: wrote %d clips of up to %d frames (%.1f min with every pass and mirror) in %d shards to %s\n"
+                 "dataset: %.1f s, peak memory %.0f MB\n",
+                 p.files_total - p.skipped, p.files_total, p.source_frames / 3600.0, flavours.c_str(), p.skipped,
+                 p.warnings, p.clips, args.clip, p.frames / 3600.0, p.shards, args.output.c_str(), seconds,
+                 peak_memory_mb());
+    for (const std::string& s : skipped) std::fprintf(stderr, "  skipped: %s\n", s.c_str());
+  }
+  if (p.clips == 0) {
     throw Error(ErrorKind::kValue, args.input + ": expected at least one clip, got none (every file was skipped or "
                                                 "shorter than 14 frames)");
   }
@@ -101,9 +167,13 @@ const CommandRegistration registration("dataset", 70, [](CLI::App& app) -> RunFu
   app.require_subcommand(1);
   CLI::App* build = app.add_subcommand(
       "build",
-      "Build training shards (docs/shards.md): each motion (resampled to 60 fps, first and last frame dropped) is "
-      "cut into clips with a fresh random camera each (spec §6.7), root- and camera-frame IMU inputs, raw and "
-      "normalised 2D keypoints and every network's labels (spec §7.2). Progress on stderr.");
+      "Build training shards (docs/shards.md) from a folder tree of motion files (BVH of every common flavour,\n"
+      "ASF/AMC, AMASS .npz), on all cores, writing shards as they fill so memory stays bounded. Each motion\n"
+      "(resampled to 60 fps, first and last frame dropped) is cut into clips, each with a fresh random camera\n"
+      "(spec §6.7), root- and camera-frame IMU inputs, raw and normalised 2D keypoints and every network's\n"
+      "labels (spec §7.2). A file that cannot be read is skipped with a one-line reason; the summary lists\n"
+      "them. Augmentation: --mirror, and --copies N extra passes with --speed (time warp), --imu-noise\n"
+      "(real-IMU errors) and --vision-failures (detector failures); pass 0 always stays clean.");
   auto args = std::make_shared<DatasetArgs>();
   build->add_option("DIR", args->input, "folder searched recursively for .bvh, .amc (+ .asf) and AMASS .npz files")
       ->required();
@@ -112,12 +182,26 @@ const CommandRegistration registration("dataset", 70, [](CLI::App& app) -> RunFu
   build->add_option("--clip", args->clip, "frames per clip")->check(CLI::PositiveNumber)->capture_default_str();
   build->add_option("--clips-per-shard", args->clips_per_shard, "clips per shard file")
       ->check(CLI::PositiveNumber)->capture_default_str();
-  build->add_option("--seed", args->seed, "seed of the cameras, confidences and keypoint noise")->capture_default_str();
-  build->add_flag("--mirror", args->mirror, "also add every motion mirrored left-right");
+  build->add_option("--seed", args->seed, "seed of every draw (with each file's name)")->capture_default_str();
+  build->add_flag("--mirror", args->mirror, "also add every pass mirrored left-right");
+  build->add_option("--copies", args->copies, "passes over every motion; passes after the first are augmented")
+      ->check(CLI::PositiveNumber)->capture_default_str();
+  build->add_option("--speed", args->speed, "time warp of the augmented passes: speed drawn log-uniformly in MIN,MAX")
+      ->delimiter(',')->expected(2)->capture_default_str();
+  build->add_flag("--imu-noise", args->imu_noise,
+                  "augmented passes: orientation offset, drift and jitter, accelerometer bias and noise, gravity "
+                  "leaking through the orientation error (synth/imu_noise.h)");
+  build->add_option("--vision-failures", args->vision_failures,
+                    "augmented passes: share of clips with detector failures, half `light`, half `heavy` (occlusions, "
+                    "dark, out of view, lost)")
+      ->check(CLI::Range(0.0, 1.0))->capture_default_str();
+  build->add_option("--exclude", args->exclude,
+                    "motions to leave out, comma-separated file-stem patterns (e.g. '02_*,13_*' for a test set)");
+  build->add_option("--threads", args->threads, "worker threads (0 = all cores)")->capture_default_str();
   build->add_option("--confidence-bank", args->confidence_bank,
                     "recorded confidences [N,33] .npy (spec §6.7 step 6) instead of the parametric model");
   build->add_option("--body", args->body, "SMPL model .npz; default: the built-in body");
-  build->add_flag("-q,--quiet", args->quiet, "no progress bar");
+  build->add_flag("-q,--quiet", args->quiet, "no progress bar or summary");
   return [args] { return run_build(*args); };
 });
 

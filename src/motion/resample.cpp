@@ -55,4 +55,12 @@ Motion resample(const Motion& motion, double target_fps) {
   return out;
 }
 
+Motion change_speed(const Motion& motion, double speed) {
+  if (!(speed > 0) || !std::isfinite(speed))
+    throw Error(ErrorKind::kValue, motion.source + ": expected a speed factor > 0, got " + std::to_string(speed));
+  Motion out = resample(motion, motion.fps / speed);
+  out.fps = motion.fps;
+  return out;
+}
+
 }  // namespace robustcap::motion

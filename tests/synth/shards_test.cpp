@@ -36,14 +36,18 @@ TEST(Shards, HaveTheDocumentedShapesAndLabelsConsistentWithTheSensors) {
   const motion::Motion b = walk(60, 0.0f, "b");    // 58 frames: 50, 8 (dropped: < 12)
   const std::vector<std::filesystem::path> files = {"a", "b", "missing"};
   int skipped = 0;
+  DatasetCallbacks callbacks;
+  callbacks.on_skip = [&](const std::filesystem::path&, const std::string&) { ++skipped; };
   const DatasetProgress p = build_dataset(
       files,
-      [&](const std::filesystem::path& f) -> motion::Motion {
-        if (f == "a") return a;
-        if (f == "b") return b;
-        throw Error(ErrorKind::kIo, f.string() + ": cannot open");
+      [&](const std::filesystem::path& f) {
+        LoadedMotion l;
+        if (f == "a") l.motion = a;
+        else if (f == "b") l.motion = b;
+        else throw Error(ErrorKind::kIo, f.string() + ": cannot open");
+        return l;
       },
-      model(), nullptr, dir.path(), options, nullptr, [&](const std::filesystem::path&, const std::string&) { ++skipped; });
+      model(), nullptr, dir.path(), options, callbacks);
   EXPECT_EQ(p.clips, 4);
   EXPECT_EQ(p.skipped, 1);
   EXPECT_EQ(skipped, 1);

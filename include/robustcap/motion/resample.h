@@ -11,4 +11,9 @@ namespace robustcap::motion {
 // with the new rate.
 Motion resample(const Motion& motion, double target_fps);
 
+// The same path played `speed` times as fast (a time warp, for training augmentation): the clip
+// resampled to fps / speed and relabelled as fps, so its duration becomes duration / speed while
+// every pose and root position of the original stays on the path. Throws kValue for a speed <= 0.
+Motion change_speed(const Motion& motion, double speed);
+
 }  // namespace robustcap::motion
