@@ -1,7 +1,9 @@
 find_package(benchmark REQUIRED)
 
 # Every bench_*.cpp is one Google Benchmark target; run them all with `scripts/bench.sh`.
+# bench_train needs the libtorch trainer and is built only when it is.
 file(GLOB bench_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
+list(FILTER bench_sources EXCLUDE REGEX "bench_train\\.cpp$")
 foreach(source IN LISTS bench_sources)
   get_filename_component(name ${source} NAME_WE)
   add_executable(${name} ${source})
@@ -9,3 +11,8 @@ foreach(source IN LISTS bench_sources)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/src)
   target_compile_definitions(${name} PRIVATE ROBUSTCAP_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/tests/data")
 endforeach()
+
+if(TARGET robustcap_train)
+  add_executable(bench_train bench_train.cpp)
+  target_link_libraries(bench_train PRIVATE robustcap::train benchmark::benchmark)
+endif()

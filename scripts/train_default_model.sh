@@ -1,35 +1,81 @@
 #!/usr/bin/env bash
-# Retrains models/default-small.safetensors from the CMU clips in data/cmu (models/README.md):
-# training shards of 50-frame clips, mirrored copies, five random cameras per clip (seeds 1-5), the
-# `small` configuration, clips 131_03 and 11_01 held out for validation.
+# Rebuilds models/default.safetensors (models/README.md) from the CMU corpus: about 2 hours on a
+# 2-core CPU with AVX-512 BF16, resumable.
 #
-#   scripts/train_default_model.sh            # uses build/robustcap
-#   ROBUSTCAP_BUILD_DIR=build-x ROBUSTCAP_TRAIN_WORK=dir scripts/train_default_model.sh [--resume]
+#   tar xJf ../shared/data/cmu-corpus/cmu-corpus.tar.xz -C build/   # once: the corpus, outside git
+#   scripts/train_default_model.sh build/cmu-corpus/bvh              # shards, six networks, export
+#   scripts/train_default_model.sh build/cmu-corpus/bvh --resume     # after an interruption
+#
+# Environment: ROBUSTCAP_BUILD_DIR (default build), ROBUSTCAP_TRAIN_WORK (default
+# $ROBUSTCAP_BUILD_DIR/default-model: shards, checkpoints, logs), ROBUSTCAP_MODEL (default
+# models/default.safetensors), ROBUSTCAP_THREADS (default 2).
+#
+# What it does:
+#   1. `robustcap dataset build` over the corpus tree, without the held-out test motions (subjects
+#      02, 13 and 131 and 61_01-61_04, kept for `robustcap benchmark`): four passes per motion (the
+#      first clean, three with a 0.8-1.25x time warp, real-IMU errors and detector failures on half
+#      of their clips), each mirrored, 200-frame clips.
+#   2. `robustcap train --config cpu` for the six networks, validated (and best-epoch-selected) on
+#      seven other takes that are not trained on: 01_13, 05_13, 06_12, 07_07, 09_07, 14_07, 60_15.
+#      The two camera-free contact and velocity networks train side by side, one thread each.
+#   3. The export to $ROBUSTCAP_MODEL, and the per-network learning curves and logs next to it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+
+if [[ $# -lt 1 || $1 == -h || $1 == --help ]]; then
+  sed -n '2,22p' "$0" | sed 's/^# \{0,1\}//'
+  exit $(( $# < 1 ? 2 : 0 ))
+fi
+corpus=$1
+shift
+resume=()
+for arg in "$@"; do
+  case $arg in
+    --resume) resume=(--resume) ;;
+    *) echo "train_default_model.sh: unknown option '$arg' (expected --resume)" >&2; exit 2 ;;
+  esac
+done
+if [[ ! -d $corpus ]]; then
+  echo "train_default_model.sh: $corpus: expected the unpacked corpus folder (see --help)" >&2
+  exit 2
+fi
+
 build=${ROBUSTCAP_BUILD_DIR:-build}
 work=${ROBUSTCAP_TRAIN_WORK:-$build/default-model}
+model=${ROBUSTCAP_MODEL:-models/default.safetensors}
+threads=${ROBUSTCAP_THREADS:-2}
 cli="$build/robustcap"
+test_set='02_*,13_*,131_*,61_01,61_02,61_03,61_04'
+validation='01_13,05_13,06_12,07_07,09_07,14_07,60_15'
+start=$(date +%s)
+mkdir -p "$work"
 
-# Shards: one dataset build per camera seed, gathered into one folder.
+# 1. Shards (skipped when a finished build is there).
 if [[ ! -f $work/shards/.complete ]]; then
   rm -rf "$work/shards"
-  mkdir -p "$work/shards"
-  n=0
-  for seed in 1 2 3 4 5; do
-    "$cli" dataset build data/cmu -o "$work/seed$seed" --seed "$seed" --mirror --clip 50 -q
-    for f in "$work/seed$seed"/shard_*.npz; do
-      mv "$f" "$work/shards/$(printf 'shard_%05d.npz' "$n")"
-      n=$((n + 1))
-    done
-    rm -rf "$work/seed$seed"
-  done
+  "$cli" dataset build "$corpus" -o "$work/shards" --exclude "$test_set" --seed 1 --clip 200 --mirror \
+    --copies 4 --speed 0.8,1.25 --imu-noise --vision-failures 0.5 --threads "$threads"
   touch "$work/shards/.complete"
 fi
 
-common=(--data "$work/shards" --config small --holdout 131_03,11_01 --threads 2 --seed 1 --batch 16
-        --work-dir "$work/train")
-# The camera-free nets, then rnn4 with Adam at 1e-3 (spec §7.2's 1e-4 is for the authors' long schedule).
-"$cli" train "${common[@]}" --nets rnn2,rnn3,rnn6,rnn7 --epochs 50 -o "$work/partial.safetensors" "$@"
-"$cli" train "${common[@]}" --nets rnn8 --epochs 20 -o "$work/partial.safetensors" "$@"
-"$cli" train "${common[@]}" --nets rnn4 --epochs 50 --lr rnn4=1e-3 -o models/default-small.safetensors "$@"
+# 2. The six networks. Every call exports all the networks trained so far to its -o file.
+common=(--data "$work/shards" --config cpu --holdout "$validation" --batch 64 --seed 1 --work-dir "$work/train"
+        "${resume[@]}")
+"$cli" train "${common[@]}" --threads "$threads" --nets rnn2 -o "$work/partial.safetensors"
+"$cli" train "${common[@]}" --threads "$threads" --nets rnn4 -o "$work/partial.safetensors"
+"$cli" train "${common[@]}" --threads "$threads" --nets rnn7 -o "$work/partial.safetensors"
+"$cli" train "${common[@]}" --threads "$threads" --nets rnn6 -o "$work/partial.safetensors"
+# Small networks gain little from a second thread: two at once, one thread each.
+"$cli" train "${common[@]}" --threads 1 --nets rnn3 -q -o "$work/partial-rnn3.safetensors" &
+rnn3=$!
+"$cli" train "${common[@]}" --threads 1 --nets rnn8 -o "$work/partial-rnn8.safetensors"
+wait "$rnn3"
+
+# 3. Export all six.
+"$cli" train --export-only --config cpu --work-dir "$work/train" -q -o "$model"
+mkdir -p models/default-training
+for net in rnn2 rnn3 rnn4 rnn6 rnn7 rnn8; do
+  cp "$work/train/$net/log.csv" "models/default-training/$net-log.csv"
+  cp "$work/train/$net/curve.svg" "models/default-training/$net-curve.svg"
+done
+echo "train_default_model.sh: wrote $model in $(( ($(date +%s) - start) / 60 )) min"

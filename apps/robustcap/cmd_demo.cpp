@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "command_registry.h"
+#include "default_model.h"
 #include "robustcap/base/error.h"
 #include "robustcap/body/body_model.h"
 #include "robustcap/eval/metrics.h"
@@ -45,7 +46,7 @@ constexpr int kMinFrames = 60;                // one second: room for the failur
 struct DemoArgs {
   std::string output = "demo-output";
   std::string clip = "data/cmu/131_03.bvh";
-  std::string weights = "models/default-small.safetensors";
+  std::string weights = kDefaultModel;
   std::string data_dir;
   std::uint64_t seed = 7;
   int frames = 0;

@@ -5,6 +5,7 @@
 #include <string>
 
 #include "command_registry.h"
+#include "default_model.h"
 #include "robustcap/body/body_model.h"
 #include "robustcap/eval/result_motion.h"
 #include "robustcap/fusion/estimator.h"
@@ -71,9 +72,10 @@ const CommandRegistration registration("run", 20, [](CLI::App& app) -> RunFuncti
       "and optionally gravity [3], first_tran [3], first_frame (docs/architecture.md). The result holds\n"
       "pose [T,24,3,3], tran [T,3], confidence [T], contact [T,2].");
   app.add_option("sensors", args->sensors, "Sensor file (.npz) to process")->required()->check(CLI::ExistingFile);
+  args->weights = default_model_path();
   app.add_option("--weights", args->weights,
-                 "Method weights: the authors' .pt state dict or a .safetensors from import-weights")
-      ->required()
+                 "Method weights: the authors' .pt state dict or a .safetensors (import-weights, train); default: the "
+                 "bundled model, " + std::string(kDefaultModel))
       ->check(CLI::ExistingFile);
   app.add_option("--body", args->body,
                  "SMPL body model converted to .npz (body-default.md section 2); default: the built-in body")

@@ -8,6 +8,7 @@
 #include <thread>
 
 #include "command_registry.h"
+#include "default_model.h"
 #include "robustcap/base/error.h"
 #include "robustcap/body/body_model.h"
 #include "robustcap/fusion/method_weights.h"
@@ -67,7 +68,10 @@ const CommandRegistration registration("serve", 60, [](CLI::App& app) -> RunFunc
       "Run the live server: IMU and keypoint packets in (UDP and WebSocket /ws/capture; binary, JSON or the\n"
       "authors' ASCII format, include/robustcap/live/packets.h), poses out to WebSocket viewers (/ws/viewer,\n"
       "page at /), VMC (OSC over UDP) and the authors' Unity TCP stream. Stops on SIGINT/SIGTERM.");
-  app.add_option("--weights", args->weights, "Method weights (.pt or .safetensors)")->required()->check(CLI::ExistingFile);
+  args->weights = default_model_path();
+  app.add_option("--weights", args->weights,
+                 "Method weights (.pt or .safetensors); default: the bundled model, " + std::string(kDefaultModel))
+      ->check(CLI::ExistingFile);
   app.add_option("--body", args->body, "SMPL body model .npz; default: the built-in body")->check(CLI::ExistingFile);
   app.add_option("--calibration", args->calibration,
                  "Calibration file from `robustcap calibrate` (needed for inertial IMU packets; sets gravity)")

@@ -33,14 +33,41 @@ SmallShape small_shape(Net net) {
   return {64, 20};
 }
 
+// `cpu`: the default model's recipe. Widths and epochs are what fit the 2.5-hour budget of a 2-core
+// CPU (with bf16) on the augmented CMU corpus (scripts/train_default_model.sh) with the best
+// held-out accuracy: the joint networks, which set the pose, are the widest.
+struct CpuShape {
+  int hidden_size;
+  int epochs;
+};
+CpuShape cpu_shape(Net net) {
+  switch (net) {
+    case Net::kRnn2: return {256, 30};
+    case Net::kRnn3: return {128, 25};
+    case Net::kRnn4: return {320, 25};
+    case Net::kRnn6: return {192, 25};
+    case Net::kRnn7: return {256, 30};
+    case Net::kRnn8: return {128, 12};
+  }
+  return {128, 10};
+}
+
 }  // namespace
 
-std::string_view to_string(Config config) noexcept { return config == Config::kPaper ? "paper" : "small"; }
+std::string_view to_string(Config config) noexcept {
+  switch (config) {
+    case Config::kPaper: return "paper";
+    case Config::kSmall: return "small";
+    case Config::kCpu: return "cpu";
+  }
+  return "?";
+}
 
 Config parse_config(std::string_view text) {
   if (text == "paper") return Config::kPaper;
   if (text == "small") return Config::kSmall;
-  throw Error(ErrorKind::kUsage, "--config: expected paper or small, got '" + std::string(text) + "'");
+  if (text == "cpu") return Config::kCpu;
+  throw Error(ErrorKind::kUsage, "--config: expected paper, small or cpu, got '" + std::string(text) + "'");
 }
 
 std::string_view net_prefix(Net net) noexcept {
@@ -124,6 +151,17 @@ NetRecipe make_recipe(Net net, Config config) {
       r.plateau_patience = 10;
       break;
   }
+  if (config == Config::kCpu) {
+    const CpuShape s = cpu_shape(net);
+    r.hidden_size = s.hidden_size;
+    r.epochs = s.epochs;
+    // One schedule for all: the paper's lr (rnn4 too: its 1e-4 is for 200 epochs on far more data),
+    // cosine-annealed over the last 40% of the epochs; plateau waits shortened to match.
+    r.learning_rate = 1e-3f;
+    r.anneal_from = 0.6f;
+    r.anneal_to = 0.05f;
+    if (r.plateau_patience > 0) r.plateau_patience = std::min(r.plateau_patience, 4);
+  }
   if (config == Config::kSmall) {
     const SmallShape s = small_shape(net);
     r.hidden_size = s.hidden_size;
@@ -145,6 +183,8 @@ void NetRecipe::validate() const {
   if (!(grad_clip_norm > 0.0f)) fail("gradient clip norm must be positive");
   if (epochs <= 0) fail("epochs must be positive, got " + std::to_string(epochs));
   if (plateau_patience < 0) fail("plateau patience must be >= 0");
+  if (!(anneal_from >= 0.0f && anneal_from < 1.0f)) fail("anneal_from must be in [0, 1), got " + std::to_string(anneal_from));
+  if (!(anneal_to > 0.0f && anneal_to <= 1.0f)) fail("anneal_to must be in (0, 1], got " + std::to_string(anneal_to));
   if (validate_every <= 0) fail("validate_every must be positive");
   if (has_init_net && output_size != 69) fail("init_net needs a 69-wide joint label");
   if (loss == Loss::kRotationAndBoneFk && output_size != 144) fail("bone-FK loss needs 144 outputs");

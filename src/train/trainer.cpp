@@ -3,6 +3,7 @@
 // best-weight keeping, ReduceLROnPlateau and an atomic per-epoch checkpoint for exact resume.
 //
 // This is the only file that includes <torch/torch.h> (it takes ~15 s to compile).
+#include <ATen/autocast_mode.h>
 #include <torch/torch.h>
 
 #include <algorithm>
@@ -414,6 +415,86 @@ torch::Device pick_device(const std::string& name) {
   throw Error(ErrorKind::kUsage, "--device: expected cpu or cuda, got '" + name + "'");
 }
 
+// The epoch's batches of chunk indices. Plain: one shuffle, consecutive batches. By length: the
+// shuffled chunks are stably sorted by length and cut into batches, whose order is shuffled again,
+// so a batch holds chunks of about the same length and pads little (spec §7.1 packs variable
+// lengths; padding only costs time).
+std::vector<std::vector<std::size_t>> shuffled_batches(const std::vector<Sequence>& seqs, int batch_size,
+                                                       bool by_length, std::mt19937_64& rng) {
+  std::vector<std::size_t> order(seqs.size());
+  std::iota(order.begin(), order.end(), std::size_t{0});
+  std::shuffle(order.begin(), order.end(), rng);
+  if (by_length) {
+    std::stable_sort(order.begin(), order.end(),
+                     [&](std::size_t a, std::size_t b) { return seqs[a].inputs.size(0) > seqs[b].inputs.size(0); });
+  }
+  std::vector<std::vector<std::size_t>> batches;
+  for (std::size_t begin = 0; begin < order.size(); begin += static_cast<std::size_t>(batch_size))
+    batches.emplace_back(order.begin() + static_cast<std::ptrdiff_t>(begin),
+                         order.begin() + static_cast<std::ptrdiff_t>(std::min(order.size(), begin + batch_size)));
+  if (by_length) std::shuffle(batches.begin(), batches.end(), rng);
+  return batches;
+}
+
+// bfloat16 autocast of the CPU matrix products (oneDNN, AVX-512 BF16) for the forward pass; the
+// parameters, gradients, optimiser and loss stay float32 (mixed precision). Disabled: a no-op.
+class Bf16Autocast {
+ public:
+  explicit Bf16Autocast(bool enabled) : enabled_(enabled) {
+    if (!enabled_) return;
+    at::autocast::set_autocast_cpu_dtype(at::kBFloat16);
+    at::autocast::set_cpu_enabled(true);
+  }
+  ~Bf16Autocast() {
+    if (!enabled_) return;
+    at::autocast::set_cpu_enabled(false);
+    at::autocast::clear_cache();  // the cached bf16 weights are stale after the optimiser step
+  }
+  Bf16Autocast(const Bf16Autocast&) = delete;
+  Bf16Autocast& operator=(const Bf16Autocast&) = delete;
+
+ private:
+  bool enabled_;
+};
+
+// The cosine annealing of NetRecipe::anneal_from / anneal_to: 1 before it starts, then down to
+// anneal_to at the last epoch. `epoch` counts finished epochs (0-based epoch about to run).
+double anneal_factor(const NetRecipe& r, int epoch) {
+  if (!(r.anneal_from > 0.0f && r.anneal_from < 1.0f)) return 1.0;
+  const int start = static_cast<int>(std::floor(r.anneal_from * r.epochs));
+  if (epoch < start || r.epochs <= start) return 1.0;
+  const double t = static_cast<double>(epoch - start + 1) / (r.epochs - start);
+  return r.anneal_to + (1.0 - r.anneal_to) * 0.5 * (1.0 + std::cos(M_PI * t));
+}
+
+struct StepResult {
+  double loss = 0;
+  std::int64_t frames = 0;  // valid frames of the batch
+};
+
+// One optimiser step on `batch` (spec §7.1-7.2): the recipe's input noise, forward, the loss over
+// the valid frames concatenated, backward, gradient-norm clipping and Adam.
+StepResult train_step(RecurrentBlock& model, torch::optim::Adam& optimizer, const NetRecipe& r, Batch& batch,
+                      const LossContext& ctx, bool bf16) {
+  for (const auto& noise : r.noise) {
+    auto cols = batch.inputs.narrow(2, noise.begin, noise.end - noise.begin);
+    cols.add_(torch::randn(cols.sizes()).to(batch.inputs.device()) * noise.sigma);
+  }
+  optimizer.zero_grad();
+  torch::Tensor out;
+  {
+    const Bf16Autocast autocast(bf16);
+    out = model->forward(batch.inputs, batch.init);
+  }
+  // The loss (and with it the FK of rnn7) in float32 whatever the forward ran in.
+  auto pred = out.to(torch::kFloat32).view({-1, r.output_size}).index_select(0, batch.valid);
+  auto loss = compute_loss(r, pred, batch.labels, ctx);
+  loss.backward();
+  torch::nn::utils::clip_grad_norm_(model->parameters(), r.grad_clip_norm);
+  optimizer.step();
+  return {loss.item<double>(), pred.size(0)};
+}
+
 struct Evaluation {
   double loss = 0;
   double metric = 0;
@@ -463,6 +544,32 @@ torch::Tensor contact_pos_weight(const std::vector<Sequence>& train) {
 
 }  // namespace
 
+bool cpu_has_bf16() noexcept {
+  __builtin_cpu_init();
+  return __builtin_cpu_supports("avx512bf16");
+}
+
+Precision resolve_precision(Precision precision) noexcept {
+  if (precision != Precision::kAuto) return precision;
+  return cpu_has_bf16() ? Precision::kBFloat16 : Precision::kFloat32;
+}
+
+std::string_view to_string(Precision precision) noexcept {
+  switch (precision) {
+    case Precision::kAuto: return "auto";
+    case Precision::kFloat32: return "fp32";
+    case Precision::kBFloat16: return "bf16";
+  }
+  return "?";
+}
+
+Precision parse_precision(std::string_view text) {
+  if (text == "auto") return Precision::kAuto;
+  if (text == "fp32") return Precision::kFloat32;
+  if (text == "bf16") return Precision::kBFloat16;
+  throw Error(ErrorKind::kUsage, "--precision: expected auto, fp32 or bf16, got '" + std::string(text) + "'");
+}
+
 void TrainOptions::validate() const {
   if (work_dir.empty()) throw Error(ErrorKind::kUsage, "train: expected a work directory, got none");
   if (batch_size <= 0) throw Error(ErrorKind::kValue, "--batch: expected > 0, got " + std::to_string(batch_size));
@@ -483,6 +590,7 @@ NetTrainResult train_network(const NetRecipe& recipe_in, const TrainingSet& data
   const std::string name(net_prefix(r.net));
   const torch::Device device = pick_device(options.device);
   set_threads(options.threads);
+  const bool bf16 = device.is_cpu() && resolve_precision(options.precision) == Precision::kBFloat16;
 
   const auto train_samples = make_samples(r, data.train);
   const auto val_samples = make_samples(r, data.validation);
@@ -524,32 +632,20 @@ NetTrainResult train_network(const NetRecipe& recipe_in, const TrainingSet& data
   const std::int64_t validate_every = std::min<std::int64_t>(iterations_per_epoch, r.validate_every);
   model->train();
   int epochs_this_call = 0;
-  std::vector<std::size_t> order(train_seqs.size());
   while (state.epoch < r.epochs) {
     if (options.stop_after_epochs > 0 && epochs_this_call >= options.stop_after_epochs) break;
     const auto t0 = std::chrono::steady_clock::now();
-    std::iota(order.begin(), order.end(), std::size_t{0});
-    std::shuffle(order.begin(), order.end(), shuffle_rng);
+    const double epoch_lr = state.learning_rate * anneal_factor(r, state.epoch);
+    for (auto& group : optimizer.param_groups())
+      static_cast<torch::optim::AdamOptions&>(group.options()).lr(epoch_lr);
+    const auto batch_ids = shuffled_batches(train_seqs, options.batch_size, options.bucket_by_length, shuffle_rng);
     double loss_sum = 0, frame_sum = 0, epoch_val_loss_sum = 0;
     Evaluation last_val;
-    for (std::size_t begin = 0; begin < order.size(); begin += options.batch_size) {
-      std::vector<std::size_t> ids(order.begin() + begin,
-                                   order.begin() + std::min(order.size(), begin + options.batch_size));
-      auto batch = make_batch(train_seqs, ids, r, device);
-      for (const auto& noise : r.noise) {
-        auto cols = batch.inputs.narrow(2, noise.begin, noise.end - noise.begin);
-        cols.add_(torch::randn(cols.sizes()).to(device) * noise.sigma);
-      }
-      optimizer.zero_grad();
-      auto out = model->forward(batch.inputs, batch.init);
-      auto pred = out.view({-1, r.output_size}).index_select(0, batch.valid);
-      auto loss = compute_loss(r, pred, batch.labels, ctx);
-      loss.backward();
-      torch::nn::utils::clip_grad_norm_(model->parameters(), r.grad_clip_norm);
-      optimizer.step();
-      const double n = static_cast<double>(pred.size(0));
-      loss_sum += loss.item<double>() * n;
-      frame_sum += n;
+    for (std::int64_t b = 0; b < static_cast<std::int64_t>(batch_ids.size()); ++b) {
+      auto batch = make_batch(train_seqs, batch_ids[static_cast<std::size_t>(b)], r, device);
+      const StepResult result = train_step(model, optimizer, r, batch, ctx, bf16);
+      loss_sum += result.loss * static_cast<double>(result.frames);
+      frame_sum += static_cast<double>(result.frames);
       ++state.iteration;
       if (state.iteration % validate_every == 0) {
         last_val = evaluate(model, r, val_seqs, options.validation_batch_size, ctx, device);
@@ -563,14 +659,10 @@ NetTrainResult train_network(const NetRecipe& recipe_in, const TrainingSet& data
     }
     ++state.epoch;
     ++epochs_this_call;
-    if (r.plateau_patience > 0 && state.plateau.step(epoch_val_loss_sum, r.plateau_patience)) {
-      state.learning_rate *= 0.1;
-      for (auto& group : optimizer.param_groups())
-        static_cast<torch::optim::AdamOptions&>(group.options()).lr(state.learning_rate);
-    }
+    if (r.plateau_patience > 0 && state.plateau.step(epoch_val_loss_sum, r.plateau_patience)) state.learning_rate *= 0.1;
     state.elapsed_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    state.history.push_back({state.epoch, loss_sum / frame_sum, last_val.loss, last_val.metric,
-                             state.learning_rate, state.elapsed_s});
+    state.history.push_back({state.epoch, loss_sum / frame_sum, last_val.loss, last_val.metric, epoch_lr,
+                             state.elapsed_s});
     std::ostringstream rng_text;
     rng_text << shuffle_rng;
     state.shuffle_rng = rng_text.str();
@@ -593,7 +685,7 @@ NetTrainResult train_network(const NetRecipe& recipe_in, const TrainingSet& data
       report.validation_loss = last_val.loss;
       report.validation_metric = last_val.metric;
       report.best_metric = state.best_metric;
-      report.learning_rate = state.learning_rate;
+      report.learning_rate = state.history.back().learning_rate;
       report.elapsed_s = state.elapsed_s;
       progress(report);
     }
@@ -688,5 +780,54 @@ std::vector<float> trainer_forward(const io::TensorMap& weights, std::string_vie
   auto y = block->forward(x, init).contiguous();
   return std::vector<float>(y.data_ptr<float>(), y.data_ptr<float>() + y.numel());
 }
+
+struct TrainingStepper::Impl {
+  bool bf16 = false;
+  NetRecipe recipe;
+  RecurrentBlock model{nullptr};
+  std::unique_ptr<torch::optim::Adam> optimizer;
+  LossContext ctx;
+  std::vector<Sequence> seqs;
+  std::vector<std::size_t> ids;
+  std::int64_t frames = 0;
+};
+
+TrainingStepper::TrainingStepper(const NetRecipe& recipe, int batch_size, int chunk_frames, int threads,
+                                 Precision precision, std::uint64_t seed)
+    : impl_(std::make_unique<Impl>()) {
+  impl_->bf16 = resolve_precision(precision) == Precision::kBFloat16;
+  recipe.validate();
+  if (batch_size <= 0 || chunk_frames <= 0 || threads <= 0)
+    throw Error(ErrorKind::kValue, "TrainingStepper: expected a positive batch size, chunk length and thread count");
+  set_threads(threads);
+  torch::manual_seed(seed);
+  Impl& m = *impl_;
+  m.recipe = recipe;
+  m.model = make_block(recipe);
+  m.model->train();
+  m.optimizer = std::make_unique<torch::optim::Adam>(
+      m.model->parameters(), torch::optim::AdamOptions(recipe.learning_rate).betas({0.9, 0.999}).eps(1e-8));
+  if (recipe.loss == Loss::kRotationAndBoneFk) m.ctx.bones = mean_shape_bones();
+  if (recipe.loss == Loss::kBceWithLogits) m.ctx.pos_weight = torch::ones({2});
+  for (int b = 0; b < batch_size; ++b) {
+    Sequence s;
+    s.inputs = torch::randn({chunk_frames, recipe.input_size});
+    s.labels = recipe.loss == Loss::kBceWithLogits ? torch::bernoulli(torch::full({chunk_frames, recipe.output_size}, 0.5))
+                                                   : torch::randn({chunk_frames, recipe.output_size});
+    m.seqs.push_back(std::move(s));
+    m.ids.push_back(static_cast<std::size_t>(b));
+  }
+  m.frames = static_cast<std::int64_t>(batch_size) * chunk_frames;
+}
+
+TrainingStepper::~TrainingStepper() = default;
+
+double TrainingStepper::step() {
+  Impl& m = *impl_;
+  Batch batch = make_batch(m.seqs, m.ids, m.recipe, torch::kCPU);
+  return train_step(m.model, *m.optimizer, m.recipe, batch, m.ctx, m.bf16).loss;
+}
+
+std::int64_t TrainingStepper::frames_per_step() const noexcept { return impl_->frames; }
 
 }  // namespace robustcap::train

@@ -241,7 +241,7 @@ TEST_F(DemoCli, DataDirResolvesRelativePaths) {
   EXPECT_EQ(r.exit_code, 0) << r.err;
   EXPECT_TRUE(fs::is_regular_file(dir_ / "o" / "result.npz"));
   expect_error("demo -q -o " + (dir_ / "p").string() + " --data-dir " + kData.string() + " --frames 60 --clip " + clip,
-               "default-small.safetensors: no such file");
+               "default.safetensors: no such file");
   expect_error("demo -q -o " + (dir_ / "p").string() + " --data-dir " + kData.string() + " --frames 60",
                "data/cmu/131_03.bvh: no such file");
 }

@@ -71,12 +71,12 @@ TEST_P(ExportEquivalence, RuntimeStepEqualsTrainerForward) {
 INSTANTIATE_TEST_SUITE_P(AllNets, ExportEquivalence, ::testing::ValuesIn(kAllNets),
                          [](const auto& info) { return std::string(net_prefix(info.param)); });
 
-// The bundled default model (models/default-small.safetensors, what `robustcap run` and `demo` load):
+// The bundled default model (models/default.safetensors, what `robustcap run` and `demo` load):
 // the runtime's step equals the trainer's forward pass on it, every net, over a sequence.
 class DefaultModelEquivalence : public ::testing::TestWithParam<Net> {};
 
 TEST_P(DefaultModelEquivalence, RuntimeStepEqualsTrainerForward) {
-  const auto file = io::read_safetensors(std::string(ROBUSTCAP_SOURCE_DIR) + "/models/default-small.safetensors");
+  const auto file = io::read_safetensors(std::string(ROBUSTCAP_SOURCE_DIR) + "/models/default.safetensors");
   const std::string prefix(net_prefix(GetParam()));
   const auto net = nn::RecurrentNet::from_tensors(file.tensors, prefix);
   constexpr int kFrames = 60;

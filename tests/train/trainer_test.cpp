@@ -2,6 +2,8 @@
 // interruption, and every malformed-input case the trainer handles.
 #include <gtest/gtest.h>
 
+#include <map>
+
 #include <fstream>
 #include <sstream>
 
@@ -98,6 +100,54 @@ TEST(Training, ReducesTheValidationErrorOfEveryLossKind) {
     EXPECT_NE(svg.find("</svg>"), std::string::npos);
     EXPECT_NE(svg.find("<polyline"), std::string::npos);
   }
+}
+
+// bf16 mixed precision (the default where the CPU has AVX-512 BF16) learns as float32 does and
+// still keeps and exports float32 weights.
+TEST(Training, Bf16MixedPrecisionLearnsLikeFloat32) {
+  if (!cpu_has_bf16()) GTEST_SKIP() << "this CPU has no AVX-512 BF16";
+  EXPECT_EQ(resolve_precision(Precision::kAuto), Precision::kBFloat16);
+  NetRecipe recipe = tiny_recipe(Net::kRnn2, 10);
+  recipe.hidden_size = 32;
+  recipe.learning_rate = 3e-3f;
+  std::map<Precision, NetTrainResult> results;
+  std::map<Precision, io::TensorMap> weights;
+  std::map<Precision, double> first;
+  for (Precision p : {Precision::kFloat32, Precision::kBFloat16}) {
+    testing::TempDir dir(std::string("precision_") + std::string(to_string(p)));
+    auto options = tiny_options(dir.path());
+    options.precision = p;
+    results[p] = train_network(recipe, walk_data(), options,
+                               [&](const EpochReport& r) { if (r.epoch == 1) first[p] = r.validation_metric; });
+    weights[p] = best_weights(recipe, dir.path());
+  }
+  for (Precision p : {Precision::kFloat32, Precision::kBFloat16}) EXPECT_LT(results[p].best_metric, 0.8 * first[p]);
+  EXPECT_LT(results[Precision::kBFloat16].best_metric, 1.25 * results[Precision::kFloat32].best_metric);
+  EXPECT_FALSE(same_weights(weights[Precision::kFloat32], weights[Precision::kBFloat16]));
+  EXPECT_EQ(parse_precision("bf16"), Precision::kBFloat16);
+  EXPECT_THROW(parse_precision("fp16"), Error);
+}
+
+// The `cpu` recipe's cosine annealing: the base rate until anneal_from, then down to anneal_to.
+TEST(Training, CosineAnnealingLowersTheRateToTheLastEpoch) {
+  testing::TempDir dir("anneal");
+  NetRecipe recipe = tiny_recipe(Net::kRnn3, 5);
+  recipe.learning_rate = 1e-3f;
+  recipe.anneal_from = 0.4f;  // epochs 1-2 at the base rate, 3-5 annealed
+  recipe.anneal_to = 0.1f;
+  std::vector<double> rates;
+  train_network(recipe, walk_data(), tiny_options(dir.path()), [&](const EpochReport& r) { rates.push_back(r.learning_rate); });
+  ASSERT_EQ(rates.size(), 5u);
+  const double pi = 3.14159265358979323846;
+  const auto cosine = [&](double t) { return 1e-3 * (0.1 + 0.9 * 0.5 * (1 + std::cos(pi * t))); };
+  EXPECT_NEAR(rates[0], 1e-3, 1e-9 + 1e-6 * rates[0]);
+  EXPECT_NEAR(rates[1], 1e-3, 1e-9 + 1e-6 * rates[1]);
+  EXPECT_NEAR(rates[2], cosine(1.0 / 3), 1e-9 + 1e-6 * rates[2]);
+  EXPECT_NEAR(rates[3], cosine(2.0 / 3), 1e-9 + 1e-6 * rates[3]);
+  EXPECT_NEAR(rates[4], 1e-4, 1e-9 + 1e-6 * rates[4]);
+  // The log carries the rate each epoch ran with.
+  const auto csv = read_text(dir.path() / "rnn3" / "log.csv");
+  EXPECT_NE(csv.find("\n5,"), std::string::npos);
 }
 
 TEST(Training, SameSeedSameWeightsOtherSeedOtherWeights) {
@@ -215,6 +265,24 @@ TEST(Malformed, SplitNeedsBothSidesAndKnownNames) {
   EXPECT_THROW(split_by_sequence(clips, {"no_such_walk"}), Error);
   EXPECT_THROW(split_by_sequence(clips, {}), Error);  // nothing held out
   EXPECT_THROW(split_by_sequence(clips, {"walk_0", "walk_1", "walk_2", "walk_3", "walk_4"}), Error);  // no training
+}
+
+TEST(Recipe, CpuConfigIsTheDefaultModelRecipe) {
+  EXPECT_EQ(parse_config("cpu"), Config::kCpu);
+  EXPECT_EQ(to_string(Config::kCpu), "cpu");
+  const std::map<Net, int> widths = {{Net::kRnn2, 256}, {Net::kRnn3, 128}, {Net::kRnn4, 320},
+                                     {Net::kRnn6, 192}, {Net::kRnn7, 256}, {Net::kRnn8, 128}};
+  for (const auto& [net, width] : widths) {
+    const NetRecipe r = make_recipe(net, Config::kCpu);
+    EXPECT_EQ(r.hidden_size, width) << net_prefix(net);
+    EXPECT_FLOAT_EQ(r.learning_rate, 1e-3f) << net_prefix(net);
+    EXPECT_GT(r.anneal_from, 0.0f);
+    // Everything else is the paper's recipe (spec §7.2).
+    const NetRecipe paper = make_recipe(net, Config::kPaper);
+    EXPECT_EQ(r.loss, paper.loss);
+    EXPECT_EQ(r.dropout, paper.dropout);
+    EXPECT_EQ(r.noise.size(), paper.noise.size());
+  }
 }
 
 TEST(Malformed, OptionsRecipesAndNames) {

@@ -37,8 +37,10 @@ struct TrainArgs {
   std::uint64_t seed = 1;
   int batch = 256;
   bool resume = false;
+  bool export_only = false;
   int stop_after = 0;
   std::string device = "cpu";
+  std::string precision = "auto";
   std::string work_dir;
   std::string output;
   bool quiet = false;
@@ -134,37 +136,42 @@ int run_train(const TrainArgs& args) {
   if (args.epochs != 0) options.epochs = args.epochs;
   options.stop_after_epochs = args.stop_after;
   options.device = args.device;
+  options.precision = train::parse_precision(args.precision);
   options.validate();
 
-  auto clips = train::load_shard_clips(args.data);
-  auto holdout = split_commas(args.holdout);
-  if (holdout.empty()) holdout = default_holdout(clips);
-  const std::size_t total_clips = clips.size();
-  const train::TrainingSet data = train::split_by_sequence(std::move(clips), holdout);
-  if (!args.quiet) {
-    std::string held;
-    for (const auto& h : holdout) held += (held.empty() ? "" : ", ") + h;
-    std::fprintf(stderr, "train: %zu clips from %s; %zu train, %zu validation (held out: %s)\n", total_clips,
-                 args.data.c_str(), data.train.size(), data.validation.size(), held.c_str());
-  }
-
   bool all_finished = true;
-  for (train::Net net : nets) {
-    train::NetRecipe recipe = train::make_recipe(net, config);
-    if (auto it = widths.find(net); it != widths.end()) recipe.hidden_size = static_cast<int>(it->second);
-    if (auto it = learning_rates.find(net); it != learning_rates.end())
-      recipe.learning_rate = static_cast<float>(it->second);
-    const auto result = train::train_network(recipe, data, options, [&](const train::EpochReport& r) {
-      if (!args.quiet) print_progress(r, recipe);
-    });
-    all_finished = all_finished && result.finished;
+  if (!args.export_only) {
+    if (args.data.empty()) throw Error(ErrorKind::kUsage, "train: expected --data SHARDS (or --export-only)");
+    auto clips = train::load_shard_clips(args.data);
+    auto holdout = split_commas(args.holdout);
+    if (holdout.empty()) holdout = default_holdout(clips);
+    const std::size_t total_clips = clips.size();
+    const train::TrainingSet data = train::split_by_sequence(std::move(clips), holdout);
     if (!args.quiet) {
-      std::fprintf(stderr, "\n%s: %d epochs, best %s %.6g at epoch %d, %s (%lld train / %lld validation samples)%s\n",
-                   std::string(train::net_prefix(net)).c_str(), result.epochs_done,
-                   recipe.metric == train::Metric::kMeanJointDistance ? "validation distance (m)" : "validation loss",
-                   result.best_metric, result.best_epoch, duration_text(result.elapsed_s).c_str(),
-                   static_cast<long long>(result.train_samples), static_cast<long long>(result.validation_samples),
-                   result.finished ? "" : " [stopped; continue with --resume]");
+      std::string held;
+      for (const auto& h : holdout) held += (held.empty() ? "" : ", ") + h;
+      std::fprintf(stderr, "train: %zu clips from %s; %zu train, %zu validation (held out: %s); %s forward, %d threads\n",
+                   total_clips, args.data.c_str(), data.train.size(), data.validation.size(), held.c_str(),
+                   std::string(train::to_string(train::resolve_precision(options.precision))).c_str(), options.threads);
+    }
+
+    for (train::Net net : nets) {
+      train::NetRecipe recipe = train::make_recipe(net, config);
+      if (auto it = widths.find(net); it != widths.end()) recipe.hidden_size = static_cast<int>(it->second);
+      if (auto it = learning_rates.find(net); it != learning_rates.end())
+        recipe.learning_rate = static_cast<float>(it->second);
+      const auto result = train::train_network(recipe, data, options, [&](const train::EpochReport& r) {
+        if (!args.quiet) print_progress(r, recipe);
+      });
+      all_finished = all_finished && result.finished;
+      if (!args.quiet) {
+        std::fprintf(stderr, "\n%s: %d epochs, best %s %.6g at epoch %d, %s (%lld train / %lld validation samples)%s\n",
+                     std::string(train::net_prefix(net)).c_str(), result.epochs_done,
+                     recipe.metric == train::Metric::kMeanJointDistance ? "validation distance (m)" : "validation loss",
+                     result.best_metric, result.best_epoch, duration_text(result.elapsed_s).c_str(),
+                     static_cast<long long>(result.train_samples), static_cast<long long>(result.validation_samples),
+                     result.finished ? "" : " [stopped; continue with --resume]");
+      }
     }
   }
 
@@ -206,11 +213,13 @@ CommandRegistration registration("train", 80, [](CLI::App& app) -> RunFunction {
       ".safetensors file under the authors' tensor names, loadable by `robustcap run`. Per network it\n"
       "writes checkpoints, log.csv and curve.svg under the work directory. Exit code 3 when stopped\n"
       "early by --stop-after (continue with --resume).");
-  app.add_option("--data", args->data, "directory of training shards (shard_*.npz, docs/shards.md)")
-      ->required();
+  app.add_option("--data", args->data, "directory of training shards (shard_*.npz, docs/shards.md)");
+  app.add_flag("--export-only", args->export_only,
+               "train nothing: export the best weights of every network in the work directory to -o");
   app.add_option("--config", args->config,
-                 "small: narrow widths (64; rnn4/rnn6 96) and short schedules for a CPU; paper: the authors' "
-                 "widths (512; rnn4 1280, rnn6 1024) and epochs (spec §7.2)")
+                 "cpu: the bundled default model's recipe (256 wide joint nets, rnn4 320, rnn6 192, rnn3/rnn8 128; 12-30 "
+                 "epochs, cosine lr annealing; models/README.md); small: 64 wide (rnn4/rnn6 96), short schedules, for a "
+                 "laptop; paper: the authors' widths (512; rnn4 1280, rnn6 1024) and epochs (spec §7.2)")
       ->capture_default_str();
   app.add_option("--nets", args->nets, "networks to train, comma-separated (default all: rnn2,rnn3,rnn4,rnn6,rnn7,rnn8)");
   app.add_option("--width", args->widths, "override a network's width, NET=WIDTH (e.g. --width rnn4=128); repeatable");
@@ -228,6 +237,11 @@ CommandRegistration registration("train", 80, [](CLI::App& app) -> RunFunction {
                  "stop each network after this many epochs in this call (as if interrupted; 0 = never)")
       ->capture_default_str();
   app.add_option("--device", args->device, "cpu, or cuda with a CUDA build of libtorch (docs/training.md)")
+      ->capture_default_str();
+  app.add_option("--precision", args->precision,
+                 "forward arithmetic on the CPU: fp32, bf16 (mixed precision: bfloat16 matrix products, float32 "
+                 "weights, gradients, Adam, losses and validation; about 2.5x faster with AVX-512 BF16) or auto (bf16 "
+                 "where the CPU has AVX-512 BF16)")
       ->capture_default_str();
   app.add_option("--work-dir", args->work_dir, "checkpoints, logs and plots (default: MODEL.safetensors.work)");
   app.add_option("-o,--output", args->output, "the .safetensors file to write")->required();

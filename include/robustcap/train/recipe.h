@@ -59,6 +59,8 @@ struct NetRecipe {
   float grad_clip_norm = 1.0f;    // gradient-norm clipping
   int epochs = 100;
   int plateau_patience = 0;       // ReduceLROnPlateau(min, factor 0.1) patience; 0 = no scheduler
+  float anneal_from = 0.0f;       // from this fraction of the epochs, cosine-anneal the lr (0 = never)
+  float anneal_to = 0.05f;        //   down to this factor at the last epoch
   int validate_every = 20;        // V of spec §7.1 (validation every min(iterations/epoch, V))
   float velocity_scale = 3.0f;    // rnn3 label = root-frame velocity / velocity_scale
   float fk_weight = 100.0f;       // rnn7 bone-FK term weight
@@ -67,7 +69,10 @@ struct NetRecipe {
   void validate() const;
 };
 
-enum class Config : std::uint8_t { kPaper, kSmall };
+// kPaper: the authors' widths and epochs. kSmall: 64 wide (rnn4, rnn6 96), short schedules, for a
+// laptop and for tests. kCpu: the bundled default model's recipe (models/README.md): the widths and
+// schedules that give the best held-out accuracy within 2.5 hours on a 2-core CPU with bf16.
+enum class Config : std::uint8_t { kPaper, kSmall, kCpu };
 std::string_view to_string(Config config) noexcept;
 // "paper" or "small"; throws robustcap::Error(kUsage) otherwise.
 Config parse_config(std::string_view text);

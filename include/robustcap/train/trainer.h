@@ -14,8 +14,10 @@
 #include <filesystem>
 #include <functional>
 #include <map>
+#include <memory>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "robustcap/io/tensor.h"
@@ -24,17 +26,28 @@
 
 namespace robustcap::train {
 
+// Arithmetic of the training forward pass on the CPU. kBFloat16: mixed precision, the matrix
+// products in bfloat16 (oneDNN; fast only with AVX-512 BF16), parameters, gradients, Adam and the
+// losses in float32, validation in float32. kAuto: bfloat16 where the CPU has AVX-512 BF16.
+enum class Precision : std::uint8_t { kAuto, kFloat32, kBFloat16 };
+std::string_view to_string(Precision precision) noexcept;  // "auto", "fp32", "bf16"
+Precision parse_precision(std::string_view text);           // throws kUsage for anything else
+bool cpu_has_bf16() noexcept;                               // AVX-512 BF16
+Precision resolve_precision(Precision precision) noexcept;  // kAuto -> what this CPU gets
+
 struct TrainOptions {
   std::filesystem::path work_dir;   // checkpoints, logs and plots (one folder per network)
   int batch_size = 256;             // training chunks per batch (spec §7.1)
   int validation_batch_size = 64;   // whole validation sequences per batch
   int clip_frames = 200;            // chunk length (spec §7.1)
+  bool bucket_by_length = true;     // batches of chunks of about the same length (less padding)
   int threads = 2;                  // intra-op threads (torch::set_num_threads); also inter-op
   std::uint64_t seed = 1;           // weights, shuffling, dropout and noise all follow from it
   bool resume = false;              // continue from work_dir/<rnnK>/checkpoint.pt when present
   std::optional<int> epochs;        // overrides every recipe's epochs
   int stop_after_epochs = 0;        // > 0: stop (as if interrupted) after this many epochs in this call
   std::string device = "cpu";       // "cpu" or "cuda" (needs a CUDA build of libtorch)
+  Precision precision = Precision::kAuto;  // CPU forward arithmetic (see Precision)
 
   // Throws robustcap::Error(kUsage/kValue) naming the option.
   void validate() const;
@@ -92,5 +105,24 @@ struct Sample {
   int frames = 0;
 };
 std::vector<Sample> make_samples(const NetRecipe& recipe, const std::vector<TrainingClip>& clips);
+
+// Training steps on random data, for measuring the trainer's throughput (bench/bench_train.cpp):
+// the same model, loss, noise, clipping and Adam step as train_network, on `batch_size` chunks of
+// `chunk_frames` frames. The values are random (speed does not depend on them).
+class TrainingStepper {
+ public:
+  TrainingStepper(const NetRecipe& recipe, int batch_size, int chunk_frames, int threads,
+                  Precision precision = Precision::kAuto, std::uint64_t seed = 1);
+  ~TrainingStepper();
+  TrainingStepper(const TrainingStepper&) = delete;
+  TrainingStepper& operator=(const TrainingStepper&) = delete;
+  // One forward, backward and optimiser step; returns the loss.
+  double step();
+  std::int64_t frames_per_step() const noexcept;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 }  // namespace robustcap::train
