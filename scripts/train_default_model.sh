@@ -8,7 +8,9 @@
 #
 # Environment: ROBUSTCAP_BUILD_DIR (default build), ROBUSTCAP_TRAIN_WORK (default
 # $ROBUSTCAP_BUILD_DIR/default-model: shards, checkpoints, logs), ROBUSTCAP_MODEL (default
-# models/default.safetensors), ROBUSTCAP_THREADS (default 2).
+# models/default.safetensors), ROBUSTCAP_THREADS (default 2). On a CUDA machine with a CUDA
+# libtorch build (docs/training.md): ROBUSTCAP_DEVICE=cuda ROBUSTCAP_CONFIG=paper ROBUSTCAP_BATCH=256
+# trains the paper's widths and schedules on the same data.
 #
 # What it does:
 #   1. `robustcap dataset build` over the corpus tree, without the held-out test motions (subjects
@@ -23,7 +25,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 if [[ $# -lt 1 || $1 == -h || $1 == --help ]]; then
-  sed -n '2,22p' "$0" | sed 's/^# \{0,1\}//'
+  awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"
   exit $(( $# < 1 ? 2 : 0 ))
 fi
 corpus=$1
@@ -44,6 +46,9 @@ build=${ROBUSTCAP_BUILD_DIR:-build}
 work=${ROBUSTCAP_TRAIN_WORK:-$build/default-model}
 model=${ROBUSTCAP_MODEL:-models/default.safetensors}
 threads=${ROBUSTCAP_THREADS:-2}
+config=${ROBUSTCAP_CONFIG:-cpu}
+device=${ROBUSTCAP_DEVICE:-cpu}
+batch=${ROBUSTCAP_BATCH:-64}
 cli="$build/robustcap"
 test_set='02_*,13_*,131_*,61_01,61_02,61_03,61_04'
 validation='01_13,05_13,06_12,07_07,09_07,14_07,60_15'
@@ -59,8 +64,8 @@ if [[ ! -f $work/shards/.complete ]]; then
 fi
 
 # 2. The six networks. Every call exports all the networks trained so far to its -o file.
-common=(--data "$work/shards" --config cpu --holdout "$validation" --batch 64 --seed 1 --work-dir "$work/train"
-        "${resume[@]}")
+common=(--data "$work/shards" --config "$config" --device "$device" --holdout "$validation" --batch "$batch" --seed 1
+        --work-dir "$work/train" "${resume[@]}")
 "$cli" train "${common[@]}" --threads "$threads" --nets rnn2 -o "$work/partial.safetensors"
 "$cli" train "${common[@]}" --threads "$threads" --nets rnn4 -o "$work/partial.safetensors"
 "$cli" train "${common[@]}" --threads "$threads" --nets rnn7 -o "$work/partial.safetensors"
@@ -72,7 +77,7 @@ rnn3=$!
 wait "$rnn3"
 
 # 3. Export all six.
-"$cli" train --export-only --config cpu --work-dir "$work/train" -q -o "$model"
+"$cli" train --export-only --config "$config" --work-dir "$work/train" -q -o "$model"
 mkdir -p models/default-training
 for net in rnn2 rnn3 rnn4 rnn6 rnn7 rnn8; do
   cp "$work/train/$net/log.csv" "models/default-training/$net-log.csv"

@@ -33,6 +33,7 @@ struct DatasetArgs {
   std::vector<double> speed = {1.0, 1.0};
   bool imu_noise = false;
   double vision_failures = 0.0;
+  double camera_yaw_deg = 180.0;
   std::string exclude;
   int threads = 0;
   std::string confidence_bank;
@@ -95,6 +96,7 @@ int run_build(const DatasetArgs& args) {
   options.augment.speed_max = args.speed[1];
   options.augment.imu_noise = args.imu_noise;
   options.augment.vision_failure_share = args.vision_failures;
+  options.camera.yaw = {-args.camera_yaw_deg, args.camera_yaw_deg};
   options.validate();
   const body::BodyModel model =
       args.body.empty() ? body::BodyModel::default_body() : body::BodyModel::load_smpl_npz(args.body);
@@ -195,6 +197,10 @@ const CommandRegistration registration("dataset", 70, [](CLI::App& app) -> RunFu
                     "augmented passes: share of clips with detector failures, half `light`, half `heavy` (occlusions, "
                     "dark, out of view, lost)")
       ->check(CLI::Range(0.0, 1.0))->capture_default_str();
+  build->add_option("--camera-yaw", args->camera_yaw_deg,
+                    "random heading of each clip's camera about the subject: yaw drawn in +-DEG (spec §6.7 uses 180 "
+                    "for rnn4; 0 = always from the same side)")
+      ->check(CLI::Range(0.0, 180.0))->capture_default_str();
   build->add_option("--exclude", args->exclude,
                     "motions to leave out, comma-separated file-stem patterns (e.g. '02_*,13_*' for a test set)");
   build->add_option("--threads", args->threads, "worker threads (0 = all cores)")->capture_default_str();

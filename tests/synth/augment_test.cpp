@@ -328,6 +328,40 @@ TEST(Augment, DetectorFailuresLowerTheConfidenceOfTheirClips) {
   EXPECT_LT(failed_sum / failed_n, clean_sum / clean_n - 0.05);
 }
 
+// The random heading of spec §6.7: the camera's yaw about the vertical, relative to the world the
+// motion is in, spans the configured range (and is fixed when the range is zero).
+TEST(Augment, CameraHeadingSpansTheConfiguredYaw) {
+  const motion::Motion m = walk(2002, "w", 0.0f);
+  for (double yaw_deg : {0.0, 60.0, 180.0}) {
+    SCOPED_TRACE(yaw_deg);
+    testing::ScratchDir dir("heading_" + std::to_string(static_cast<int>(yaw_deg)));
+    ShardOptions options;
+    options.clip_frames = 20;
+    options.clips_per_shard = 200;
+    options.seed = 3;
+    options.camera.yaw = {-yaw_deg, yaw_deg};
+    const std::vector<std::filesystem::path> files = {"w"};
+    build_dataset(files, [&](const std::filesystem::path&) { return loaded(m); }, model(), nullptr, dir.path(), options, {});
+    const io::NpzFile shard = io::read_npz(dir.path() / "shard_00000.npz");
+    const auto R = shard.f32("cam_R_cw", {-1, 3, 3});
+    double lo = 1e9, hi = -1e9;
+    for (std::size_t c = 0; c < R.size() / 9; ++c) {
+      // The viewing direction (camera z) in the world, R_CW^T e_z; R_WC0 = diag(-1,-1,1) looks along +z.
+      const Mat3f R_cw = Eigen::Map<const Mat3f>(R.data() + c * 9);
+      const Vec3f view = R_cw.transpose() * Vec3f::UnitZ();
+      const double heading = std::atan2(view.x(), view.z()) * 180 / std::numbers::pi;
+      lo = std::min(lo, heading);
+      hi = std::max(hi, heading);
+    }
+    EXPECT_GE(lo, -yaw_deg - 6.0);  // roll and pitch tilt the view a few degrees
+    EXPECT_LE(hi, yaw_deg + 6.0);
+    if (yaw_deg > 0) {
+      EXPECT_LT(lo, -0.8 * yaw_deg);  // 100 clips fill the range
+      EXPECT_GT(hi, 0.8 * yaw_deg);
+    }
+  }
+}
+
 // ---- the dataset build ---------------------------------------------------------------------------
 
 std::string read_bytes(const std::filesystem::path& p) {
