@@ -12,7 +12,8 @@ set(robustcap_fuzz_npz_seeds ${data}/io/all_dtypes.npz ${data}/io/all_dtypes_com
 set(robustcap_fuzz_safetensors_seeds ${data}/io/python.safetensors)
 set(robustcap_fuzz_torch_checkpoint_seeds ${data}/io/torch/state_dict.pt ${data}/io/torch/views.pt
     ${data}/io/torch/nested.pt ${data}/io/torch/cuda.pt ${data}/io/torch/params.pt)
-set(robustcap_fuzz_bvh_seeds ${data}/motion/tiny.bvh ${data}/motion/tiny_crlf.bvh)
+set(robustcap_fuzz_bvh_seeds ${data}/motion/tiny.bvh ${data}/motion/tiny_crlf.bvh ${data}/motion/quirks/last_line_cut.bvh
+    ${data}/motion/quirks/frame_count_more.bvh ${data}/motion/quirks/tabs_crlf_latin1.bvh)
 set(robustcap_fuzz_asf_amc_seeds ${data}/motion/tiny.asf ${data}/motion/tiny.amc
     ${data}/motion/broken/asf_limits_before_dof.asf)
 
