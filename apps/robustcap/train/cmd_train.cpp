@@ -31,6 +31,7 @@ struct TrainArgs {
   std::vector<std::string> nets;
   std::vector<std::string> widths;
   std::vector<std::string> learning_rates;
+  std::vector<std::string> dropouts;
   std::vector<std::string> holdout;
   int epochs = 0;
   int threads = 2;
@@ -125,6 +126,9 @@ int run_train(const TrainArgs& args) {
   if (nets.empty()) nets.assign(train::kAllNets.begin(), train::kAllNets.end());
   const std::map<train::Net, double> widths = parse_per_net(args.widths, "--width", "WIDTH", "rnn4=128", 1.0);
   const std::map<train::Net, double> learning_rates = parse_per_net(args.learning_rates, "--lr", "RATE", "rnn4=1e-3", 0.0);
+  const std::map<train::Net, double> dropouts = parse_per_net(args.dropouts, "--dropout", "P", "rnn4=0.1", 0.0);
+  for (const auto& [net, p] : dropouts)
+    if (p >= 1.0) throw Error(ErrorKind::kUsage, "--dropout " + std::string(train::net_prefix(net)) + ": expected a value in (0, 1)");
   if (args.output.empty()) throw Error(ErrorKind::kUsage, "train: expected -o MODEL.safetensors");
 
   train::TrainOptions options;
@@ -160,6 +164,7 @@ int run_train(const TrainArgs& args) {
       if (auto it = widths.find(net); it != widths.end()) recipe.hidden_size = static_cast<int>(it->second);
       if (auto it = learning_rates.find(net); it != learning_rates.end())
         recipe.learning_rate = static_cast<float>(it->second);
+      if (auto it = dropouts.find(net); it != dropouts.end()) recipe.dropout = static_cast<float>(it->second);
       const auto result = train::train_network(recipe, data, options, [&](const train::EpochReport& r) {
         if (!args.quiet) print_progress(r, recipe);
       });
@@ -226,6 +231,8 @@ CommandRegistration registration("train", 80, [](CLI::App& app) -> RunFunction {
   app.add_option("--lr", args->learning_rates,
                  "override a network's Adam learning rate, NET=RATE (e.g. --lr rnn4=1e-3; spec §7.2 gives 1e-3, rnn4 "
                  "1e-4); repeatable");
+  app.add_option("--dropout", args->dropouts,
+                 "override a network's dropout, NET=P (e.g. --dropout rnn4=0.1; spec §7.2: 0.4, rnn7 0.1); repeatable");
   app.add_option("--epochs", args->epochs, "epochs for every selected network (default: the configuration's)");
   app.add_option("--holdout", args->holdout,
                  "sequences held out for validation (file stems, comma-separated; default every 10th sequence)");
