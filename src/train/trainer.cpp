@@ -113,22 +113,39 @@ void import_tensors(RecurrentBlock& block, const io::TensorMap& map, std::string
 // ---- data -------------------------------------------------------------------------------------
 
 struct Sequence {
-  torch::Tensor inputs;  // [T, in]
-  torch::Tensor labels;  // [T, out]
+  torch::Tensor inputs;   // [T, in]
+  torch::Tensor labels;   // [T, out]
+  torch::Tensor counted;  // [K] int64: the frames that count in the loss; undefined = all T
 };
+
+// The frames of a camera-net sample whose mean landmark confidence is above the recipe's
+// loss_min_confidence (the landmarks' confidence is every third value after the 72 IMU inputs).
+torch::Tensor confident_frames(const torch::Tensor& inputs, float min_confidence) {
+  constexpr int kImuInputs = 18 + 54;
+  const auto confidence = inputs.narrow(1, kImuInputs, 33 * 3).view({inputs.size(0), 33, 3}).select(2, 2).mean(1);
+  return torch::nonzero(confidence > min_confidence).view({-1});
+}
 
 std::vector<Sequence> to_sequences(const std::vector<Sample>& samples, const NetRecipe& r, int chunk_frames) {
   std::vector<Sequence> out;
+  const auto add = [&](torch::Tensor in, torch::Tensor lab) {
+    Sequence seq{std::move(in), std::move(lab), {}};
+    if (r.loss_min_confidence > 0.0f) {
+      seq.counted = confident_frames(seq.inputs, r.loss_min_confidence);
+      if (seq.counted.numel() == 0) return;  // nothing this net is used for
+    }
+    out.push_back(std::move(seq));
+  };
   for (const auto& s : samples) {
     auto in = torch::from_blob(const_cast<float*>(s.inputs.data()), {s.frames, r.input_size}, torch::kFloat32).clone();
     auto lab = torch::from_blob(const_cast<float*>(s.labels.data()), {s.frames, r.output_size}, torch::kFloat32).clone();
     if (chunk_frames <= 0) {
-      out.push_back({in, lab});
+      add(in, lab);
       continue;
     }
     for (int begin = 0; begin < s.frames; begin += chunk_frames) {
       const int len = std::min(chunk_frames, s.frames - begin);
-      out.push_back({in.narrow(0, begin, len).clone(), lab.narrow(0, begin, len).clone()});
+      add(in.narrow(0, begin, len).clone(), lab.narrow(0, begin, len).clone());
     }
   }
   return out;
@@ -136,8 +153,8 @@ std::vector<Sequence> to_sequences(const std::vector<Sample>& samples, const Net
 
 struct Batch {
   torch::Tensor inputs;  // [B, Tmax, in] zero-padded
-  torch::Tensor labels;  // [N, out]: the valid frames concatenated sequence after sequence
-  torch::Tensor valid;   // [B*Tmax] int64 indices of valid rows
+  torch::Tensor labels;  // [N, out]: the counted frames concatenated sequence after sequence
+  torch::Tensor valid;   // [N] int64 indices of the counted rows of the [B*Tmax] output
   torch::Tensor init;    // [B, 69] first-frame labels (rnn2) or undefined
 };
 
@@ -152,8 +169,13 @@ Batch make_batch(const std::vector<Sequence>& seqs, const std::vector<std::size_
     const auto& s = seqs[ids[b]];
     const auto len = s.inputs.size(0);
     inputs[b].narrow(0, 0, len).copy_(s.inputs);
-    labels.push_back(s.labels);
-    valid.push_back(torch::arange(b * tmax, b * tmax + len, torch::kInt64));
+    if (s.counted.defined()) {
+      labels.push_back(s.labels.index_select(0, s.counted));
+      valid.push_back(s.counted + b * tmax);
+    } else {
+      labels.push_back(s.labels);
+      valid.push_back(torch::arange(b * tmax, b * tmax + len, torch::kInt64));
+    }
     if (r.has_init_net) init.push_back(s.labels[0]);
   }
   Batch batch;

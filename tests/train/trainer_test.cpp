@@ -128,6 +128,37 @@ TEST(Training, Bf16MixedPrecisionLearnsLikeFloat32) {
   EXPECT_THROW(parse_precision("fp16"), Error);
 }
 
+// rnn4 with loss_min_confidence: frames the detector lost (mean confidence at or below it) do not
+// count, so labels there can be anything; without it they dominate the loss.
+TEST(Training, LowConfidenceFramesDoNotCountForCameraNets) {
+  TrainingSet data = walk_data();
+  for (auto* side : {&data.train, &data.validation}) {
+    for (auto& clip : *side) {
+      for (auto& view : clip.views) {
+        for (int t = 0; t < 10; ++t) {
+          for (int n = 0; n < 33; ++n) view.kp2d_normalised[(t * 33 + n) * 3 + 2] = 0.1f;
+          for (int k = 0; k < 69; ++k) view.joints_camera[t * 69 + k] = 1000.0f;
+        }
+      }
+    }
+  }
+  NetRecipe recipe = tiny_recipe(Net::kRnn4, 2);
+  double masked_loss = 0, plain_loss = 0;
+  for (float threshold : {0.7f, 0.0f}) {
+    testing::TempDir dir("confidence_" + std::to_string(static_cast<int>(threshold * 10)));
+    recipe.loss_min_confidence = threshold;
+    std::vector<EpochReport> reports;
+    train_network(recipe, data, tiny_options(dir.path()), [&](const EpochReport& r) { reports.push_back(r); });
+    (threshold > 0 ? masked_loss : plain_loss) = reports.back().train_loss;
+    if (threshold > 0) EXPECT_LT(reports.back().validation_metric, 5.0);  // metres: the 1000s are not in it
+  }
+  EXPECT_LT(masked_loss, 1.0);
+  EXPECT_GT(plain_loss, 1000.0);
+  NetRecipe rnn2 = tiny_recipe(Net::kRnn2, 1);
+  rnn2.loss_min_confidence = 0.7f;
+  EXPECT_THROW(rnn2.validate(), Error);  // no keypoints to judge by
+}
+
 // The `cpu` recipe's cosine annealing: the base rate until anneal_from, then down to anneal_to.
 TEST(Training, CosineAnnealingLowersTheRateToTheLastEpoch) {
   testing::TempDir dir("anneal");
@@ -270,7 +301,7 @@ TEST(Malformed, SplitNeedsBothSidesAndKnownNames) {
 TEST(Recipe, CpuConfigIsTheDefaultModelRecipe) {
   EXPECT_EQ(parse_config("cpu"), Config::kCpu);
   EXPECT_EQ(to_string(Config::kCpu), "cpu");
-  const std::map<Net, int> widths = {{Net::kRnn2, 256}, {Net::kRnn3, 128}, {Net::kRnn4, 320},
+  const std::map<Net, int> widths = {{Net::kRnn2, 256}, {Net::kRnn3, 128}, {Net::kRnn4, 384},
                                      {Net::kRnn6, 192}, {Net::kRnn7, 256}, {Net::kRnn8, 128}};
   for (const auto& [net, width] : widths) {
     const NetRecipe r = make_recipe(net, Config::kCpu);
@@ -280,7 +311,8 @@ TEST(Recipe, CpuConfigIsTheDefaultModelRecipe) {
     // Everything else is the paper's recipe (spec §7.2).
     const NetRecipe paper = make_recipe(net, Config::kPaper);
     EXPECT_EQ(r.loss, paper.loss);
-    EXPECT_EQ(r.dropout, paper.dropout);
+    EXPECT_EQ(r.dropout, net == Net::kRnn4 ? 0.1f : paper.dropout);
+    EXPECT_EQ(r.loss_min_confidence, r.source == Source::kCameraViews ? 0.7f : 0.0f);
     EXPECT_EQ(r.noise.size(), paper.noise.size());
   }
 }

@@ -59,6 +59,11 @@ struct NetRecipe {
   float grad_clip_norm = 1.0f;    // gradient-norm clipping
   int epochs = 100;
   int plateau_patience = 0;       // ReduceLROnPlateau(min, factor 0.1) patience; 0 = no scheduler
+  // Camera nets: frames whose mean landmark confidence is at or below this do not count in the loss
+  // or the validation metric (0 = every frame counts). The estimator runs rnn4 and rnn6 on real
+  // keypoints only above conf_lo (spec §5.4 steps 5-6; below it the vision updater feeds them
+  // reprojections), so those frames are not what the net is for; they still drive its state.
+  float loss_min_confidence = 0.0f;
   float anneal_from = 0.0f;       // from this fraction of the epochs, cosine-anneal the lr (0 = never)
   float anneal_to = 0.05f;        //   down to this factor at the last epoch
   int validate_every = 20;        // V of spec §7.1 (validation every min(iterations/epoch, V))
