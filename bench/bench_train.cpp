@@ -4,7 +4,7 @@
 //
 //   build/bench/bench_train --benchmark_counters_tabular=true
 //
-// BM_TrainStep/<net>/<width>/<batch>/<threads>/<bf16>: `frames_per_s` is chunk frames (200 per
+// BM_TrainStep/<net>/<config>/<batch>/<threads>/<bf16>: `frames_per_s` is chunk frames (200 per
 // chunk) trained per second of wall time.
 #include <benchmark/benchmark.h>
 
@@ -17,8 +17,8 @@ using robustcap::train::Net;
 
 void BM_TrainStep(benchmark::State& state) {
   const auto net = static_cast<Net>(state.range(0));
-  robustcap::train::NetRecipe recipe = robustcap::train::make_recipe(net, robustcap::train::Config::kSmall);
-  recipe.hidden_size = static_cast<int>(state.range(1));
+  const auto config = state.range(1) ? robustcap::train::Config::kCpu : robustcap::train::Config::kSmall;
+  const robustcap::train::NetRecipe recipe = robustcap::train::make_recipe(net, config);
   const int batch = static_cast<int>(state.range(2));
   const int threads = static_cast<int>(state.range(3));
   const auto precision = state.range(4) ? robustcap::train::Precision::kBFloat16 : robustcap::train::Precision::kFloat32;
@@ -29,20 +29,21 @@ void BM_TrainStep(benchmark::State& state) {
   robustcap::train::TrainingStepper stepper(recipe, batch, 200, threads, precision);
   stepper.step();  // first-call allocations
   for (auto _ : state) benchmark::DoNotOptimize(stepper.step());
-  state.SetLabel(std::string(robustcap::train::net_prefix(net)) + (state.range(4) ? " bf16" : " fp32"));
+  state.SetLabel(std::string(robustcap::train::net_prefix(net)) + " " + std::to_string(recipe.hidden_size) + " wide " +
+                 (state.range(4) ? "bf16" : "fp32"));
   state.counters["frames_per_s"] =
       benchmark::Counter(static_cast<double>(stepper.frames_per_step()), benchmark::Counter::kIsIterationInvariantRate);
 }
 
-// Args: net, width, batch, threads, bf16. The default recipe (bf16 where the CPU has it), the same
-// in float32 (the trainer before bf16), with one thread, and the previous recipe (64 wide, batch 16).
+// Args: net, config (1 = cpu, the default model's; 0 = small, the previous default's), batch,
+// threads, bf16. The default recipe with bf16 (where the CPU has it), the same in float32 (the
+// trainer before bf16), with one thread, and the previous recipe (64 wide, batch 16, float32).
 void Arguments(benchmark::internal::Benchmark* b) {
-  const std::pair<Net, int> recipe[] = {{Net::kRnn2, 256}, {Net::kRnn3, 128}, {Net::kRnn4, 256},
-                                        {Net::kRnn6, 128}, {Net::kRnn7, 256}, {Net::kRnn8, 128}};
-  for (const auto& [net, width] : recipe) b->Args({static_cast<int>(net), width, 64, 2, 1});
-  for (const auto& [net, width] : recipe) b->Args({static_cast<int>(net), width, 64, 2, 0});
-  for (const auto& [net, width] : recipe) b->Args({static_cast<int>(net), width, 64, 1, 1});
-  for (const auto& [net, width] : recipe) b->Args({static_cast<int>(net), 64, 16, 2, 0});
+  const Net nets[] = {Net::kRnn2, Net::kRnn3, Net::kRnn4, Net::kRnn6, Net::kRnn7, Net::kRnn8};
+  for (Net net : nets) b->Args({static_cast<int>(net), 1, 64, 2, 1});
+  for (Net net : nets) b->Args({static_cast<int>(net), 1, 64, 2, 0});
+  for (Net net : nets) b->Args({static_cast<int>(net), 1, 64, 1, 1});
+  for (Net net : nets) b->Args({static_cast<int>(net), 0, 16, 2, 0});
 }
 
 BENCHMARK(BM_TrainStep)->Apply(Arguments)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);

@@ -49,6 +49,7 @@ SuiteRun measure(const MetricsModel& model, const fusion::SequenceResult& result
   run.angular_error_deg = m.angular_error_deg;
   run.root_error_cm = 1e2 * m.translation_error_m[static_cast<int>(TranslationAlignment::kNone)];
   run.jitter_km_s3 = m.jitter_km_s3;
+  for (const Vec3f& p : truth.gt_tran) run.subject_distance_m += p.z() / T;
   for (int t = 0; t < T; ++t) {
     const int regime = static_cast<int>(result.regime[static_cast<std::size_t>(t)]);
     ++run.regime_frames[regime];
@@ -322,6 +323,7 @@ nlohmann::json suite_to_json(const SuiteResults& results, std::span<const SuiteS
                     {"angular_error_deg", r.angular_error_deg},
                     {"root_error_cm", r.root_error_cm},
                     {"jitter_km_s3", r.jitter_km_s3},
+                    {"subject_distance_m", r.subject_distance_m},
                     {"regime_frames", regimes(r.regime_frames)},
                     {"regime_mpjpe_mm", finite_regimes(mean)}});
   }

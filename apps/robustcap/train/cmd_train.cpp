@@ -222,7 +222,7 @@ CommandRegistration registration("train", 80, [](CLI::App& app) -> RunFunction {
   app.add_flag("--export-only", args->export_only,
                "train nothing: export the best weights of every network in the work directory to -o");
   app.add_option("--config", args->config,
-                 "cpu: the bundled default model's recipe (256 wide joint nets, rnn4 320, rnn6 192, rnn3/rnn8 128; 12-30 "
+                 "cpu: the bundled default model's recipe (256 wide joint nets, rnn4 384, rnn6 192, rnn3/rnn8 128; 12-30 "
                  "epochs, cosine lr annealing; models/README.md); small: 64 wide (rnn4/rnn6 96), short schedules, for a "
                  "laptop; paper: the authors' widths (512; rnn4 1280, rnn6 1024) and epochs (spec §7.2)")
       ->capture_default_str();

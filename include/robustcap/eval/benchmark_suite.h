@@ -64,6 +64,7 @@ struct SuiteRun {
   double angular_error_deg = 0;   // global rotations of the 24 joints
   double root_error_cm = 0;       // root position, no alignment (frame 0 known)
   double jitter_km_s3 = 0;        // of the prediction
+  double subject_distance_m = 0;  // mean depth of the root in the camera frame
   // By fusion::ConfidenceRegime (low, lerp, high): frames and the sum of their per-frame MPJPE (mm).
   std::array<int, fusion::kNumConfidenceRegimes> regime_frames{};
   std::array<double, fusion::kNumConfidenceRegimes> regime_mpjpe_sum_mm{};
