@@ -16,3 +16,8 @@ robustcap_add_test_suite(cli   LABELS integration DEPS robustcap::core)
 if(ROBUSTCAP_BUILD_TRAIN AND TARGET robustcap_train)
   robustcap_add_test_suite(train LABELS slow DEPS robustcap::train)
 endif()
+
+# The offline exports imported in headless Blender (docs/output-frame.md); skipped (77) without it.
+add_test(NAME blender.ExportsStandOnTheFloorAtTheOrigin
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/blender/exports_on_floor.sh $<TARGET_FILE:robustcap> ${PROJECT_SOURCE_DIR})
+set_tests_properties(blender.ExportsStandOnTheFloorAtTheOrigin PROPERTIES SKIP_RETURN_CODE 77 LABELS integration TIMEOUT 600)

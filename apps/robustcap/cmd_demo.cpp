@@ -16,6 +16,7 @@
 
 #include "command_registry.h"
 #include "default_model.h"
+#include "origin_option.h"
 #include "robustcap/base/error.h"
 #include "robustcap/body/body_model.h"
 #include "robustcap/eval/metrics.h"
@@ -50,6 +51,7 @@ struct DemoArgs {
   std::string data_dir;
   std::uint64_t seed = 7;
   int frames = 0;
+  std::string origin;
   bool quiet = false;
 };
 
@@ -184,7 +186,8 @@ int run_demo(const DemoArgs& args) {
 
   fusion::write_result_file(out / "result.npz", fused);
   fusion::write_result_file(out / "result_imu_only.npz", imu_only);
-  motion::save_motion(out / "result.bvh", eval::result_to_motion(fused), body);
+  const eval::ResultMotionOptions frame{.origin = output_origin(args.origin), .camera_gravity = options.camera_gravity};
+  motion::save_motion(out / "result.bvh", eval::result_to_motion(fused, body, frame), body);
   nlohmann::json metrics = eval::report_to_json(reports, nullptr);
   for (std::size_t i = 0; i < reports.size(); ++i) {
     const auto counts = (i == 0 ? fused : imu_only).regime_counts();
@@ -225,7 +228,7 @@ int run_demo(const DemoArgs& args) {
     std::printf("\ndemo: wrote to %s:\n", fs::absolute(out).lexically_normal().string().c_str());
     std::printf("  result.npz           fused motion (pose [T,24,3,3], tran [T,3], confidence [T], contact [T,2])\n");
     std::printf("  result_imu_only.npz  the same without vision\n");
-    std::printf("  result.bvh           fused motion as a 24-joint BVH, Y-up (opens in Blender)\n");
+    std::printf("  result.bvh           fused motion as a 24-joint BVH, Y-up, on the floor at the origin (opens in Blender)\n");
     std::printf("  sensors.npz          the synthesised sensor file with the truth (robustcap run / eval read it)\n");
     if (wrote_report)
       std::printf("  report.html          metrics, plots and a 3D view of fusion and IMU only against the truth\n");
@@ -265,6 +268,7 @@ const CommandRegistration registration("demo", 5, [](CLI::App& app) -> RunFuncti
                  "Use only the first N frames of the clip at 60 fps (0 = all; at least 60), e.g. for a quick check")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
+  add_origin_option(app, args->origin);
   app.add_flag("-q,--quiet", args->quiet, "Print nothing on success");
   return [args] { return run_demo(*args); };
 });

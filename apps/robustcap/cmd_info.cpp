@@ -1,4 +1,5 @@
 // robustcap info: what a motion or array file holds.
+#include <cmath>
 #include <cstdio>
 #include <string>
 
@@ -9,6 +10,7 @@
 #include "robustcap/io/bvh.h"
 #include "robustcap/io/npy.h"
 #include "robustcap/motion/amass.h"
+#include "robustcap/motion/floor_placement.h"
 #include "robustcap/motion/motion_file.h"
 #include "robustcap/motion/retarget.h"
 #include "robustcap/motion/source_skeleton.h"
@@ -26,6 +28,17 @@ std::string extension_of(const std::filesystem::path& p) {
 
 void print_clip(int frames, double fps) {
   std::printf("frames: %d\nfps: %g\nduration_s: %.6f\n", frames, fps, frames > 0 ? (frames - 1) / fps : 0.0);
+}
+
+// Where the motion stands on the built-in body (docs/output-frame.md): the lowest sole and the lowest
+// joint over the take above the file's ground plane (y = 0 in a Y-up BVH, z = 0 in a Z-up AMASS
+// file), and how far the first root is from the vertical axis through the origin.
+void print_placement(const motion::Motion& m) {
+  if (m.frames() == 0) return;
+  const body::BodyModel body = body::BodyModel::default_body();
+  const math::Vec3f& root = m.root_positions.front();
+  std::printf("lowest_sole_m: %.4f\nlowest_joint_m: %.4f\nfirst_root_horizontal_m: %.4f\n",
+              motion::lowest_sole_height(m, body), motion::lowest_joint_height(m, body), std::hypot(root.x(), root.z()));
 }
 
 int run_info(const std::string& path, const std::string& asf) {
@@ -49,6 +62,11 @@ int run_info(const std::string& path, const std::string& asf) {
     const motion::SourceSkeleton kept = motion::source_from_bvh(bvh);
     std::printf("motion_frames: %d (dropped: %s rest frame, %d all-zero, %d transient)\n", kept.frames,
                 kept.dropped_rest_frame ? "1" : "0", kept.dropped_zero_frames, kept.dropped_transient_frames);
+    try {
+      print_placement(motion::load_motion(file, body::BodyModel::default_body()));
+    } catch (const Error&) {
+      // A skeleton the retargeter cannot map: the lines above say what the file is.
+    }
   } else if (ext == ".asf") {
     const io::AsfSkeleton skeleton = io::read_asf(file);
     std::printf("kind: asf\nname: %s\nbones: %zu\nlength_unit: %g\nangles: %s\n", skeleton.name.c_str(),
@@ -60,6 +78,7 @@ int run_info(const std::string& path, const std::string& asf) {
     std::printf("kind: amc\n");
     print_clip(m.frames(), m.fps);
     std::printf("joints: 24\nflavour: cmu-asf\n");
+    print_placement(m);
   } else if (ext == ".npz") {
     const io::NpzFile npz = io::read_npz(file);
     std::printf("kind: npz\narrays: %zu\n", npz.entries().size());
@@ -71,6 +90,7 @@ int run_info(const std::string& path, const std::string& asf) {
       std::printf("layout: amass\n");
       print_clip(m.frames(), m.fps);
       std::printf("joints: 24\n");
+      print_placement(m);
     }
   } else {
     throw Error(ErrorKind::kUsage, path + ": expected a .bvh, .asf, .amc or .npz file, got '" + ext + "'");
@@ -83,7 +103,10 @@ const CommandRegistration registration("info", 21, [](CLI::App& app) -> RunFunct
   auto asf = std::make_shared<std::string>();
   app.description(
       "Describe a motion or array file: kind, frames, rate, duration, joints and skeleton flavour;\n"
-      "for any .npz every array's name, dtype and shape (and the clip when it is AMASS layout).");
+      "for any .npz every array's name, dtype and shape (and the clip when it is AMASS layout). For motion,\n"
+      "where it stands on the built-in body: lowest_sole_m and lowest_joint_m, the lowest sole and joint over\n"
+      "the take above the ground plane (y = 0 in BVH, z = 0 in AMASS), and first_root_horizontal_m, the first root's distance from the\n"
+      "vertical axis through the origin (docs/output-frame.md).");
   app.add_option("file", *path, "File to describe (.bvh, .asf, .amc or .npz)")->required();
   app.add_option("--asf", *asf, "Skeleton for an .amc file (default: the .asf beside it)");
   return [path, asf] { return run_info(*path, *asf); };

@@ -6,6 +6,7 @@
 
 #include "command_registry.h"
 #include "default_model.h"
+#include "origin_option.h"
 #include "robustcap/body/body_model.h"
 #include "robustcap/eval/result_motion.h"
 #include "robustcap/fusion/estimator.h"
@@ -24,6 +25,7 @@ struct RunArgs {
   std::string body;
   std::string output;
   std::string bvh;
+  std::string origin;
   bool reproj = false;
   bool live = false;
   bool no_floor = false;
@@ -57,7 +59,10 @@ int run(const RunArgs& args) {
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 
   fusion::write_result_file(args.output, result);
-  if (!args.bvh.empty()) motion::save_motion(args.bvh, eval::result_to_motion(result), body);
+  if (!args.bvh.empty()) {
+    const eval::ResultMotionOptions frame{.origin = output_origin(args.origin), .camera_gravity = options.camera_gravity};
+    motion::save_motion(args.bvh, eval::result_to_motion(result, body, frame), body);
+  }
   if (!args.quiet)
     std::printf("run: %d frames -> %s (%.3f ms/frame, weights %s, body %s)\n", T, args.output.c_str(),
                 1e3 * seconds / T, args.weights.c_str(), args.body.empty() ? "built-in" : args.body.c_str());
@@ -82,7 +87,9 @@ const CommandRegistration registration("run", 20, [](CLI::App& app) -> RunFuncti
       ->check(CLI::ExistingFile);
   app.add_option("-o,--output", args->output, "Result file (.npz) to write")->required();
   app.add_option("--bvh", args->bvh,
-                 "Also write the motion as BVH (camera frame turned Y-up: x right, y up, z toward the camera)");
+                 "Also write the motion as a motion file, by extension: .bvh (Y up) or .npz (AMASS layout, Z up), "
+                 "in the frame --origin names");
+  add_origin_option(app, args->origin);
   app.add_flag("--reproj", args->reproj, "Enable the closed-form reprojection translation step (off in the paper)");
   app.add_flag("--live", args->live,
                "Live-demo settings: confidence range (0.85, 0.9), translation filter 0.01, landmark cache");

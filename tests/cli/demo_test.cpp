@@ -2,7 +2,8 @@
 // quick) with the reference weights. It writes every file it names; result.npz keeps the result-file
 // contract and equals what `robustcap run` makes of the demo's own sensors.npz; its metrics equal
 // `robustcap eval` on the same files; all three confidence regimes occur; result.bvh reads back
-// with robustcap's BVH reader (and assimp when installed) to the same motion turned Y-up; the report
+// with robustcap's BVH reader (and assimp when installed) as the result moved rigidly into the
+// output frame, on the floor at the origin (with --origin camera: the result turned Y-up); the report
 // renders in headless Chromium; bad options give one line and exit code 2.
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -14,8 +15,10 @@
 #include <string>
 
 #include "robustcap/body/body_model.h"
+#include "robustcap/eval/result_motion.h"
 #include "robustcap/io/bvh.h"
 #include "robustcap/io/npy.h"
+#include "robustcap/motion/floor_placement.h"
 #include "robustcap/motion/motion_file.h"
 
 #include "cli_runner.h"
@@ -178,16 +181,25 @@ TEST_F(DemoCli, AllThreeConfidenceRegimesOccur) {
   EXPECT_EQ(fused["lerp"].get<int>(), lerp);
 }
 
-TEST_F(DemoCli, BvhReadsBackAsTheFusedMotionTurnedYUp) {
+// The result's camera-frame pose and root, frame t, as Eigen types.
+Eigen::Matrix3f result_rotation(const std::vector<float>& pose, int t, int j) {
+  Eigen::Matrix3f R;
+  for (int k = 0; k < 9; ++k) R(k / 3, k % 3) = pose[(t * 24 + j) * 9 + k];
+  return R;
+}
+
+TEST_F(DemoCli, CameraOriginBvhReadsBackAsTheFusedMotionTurnedYUp) {
   ASSERT_EQ(first().exit_code, 0) << first().err;
-  const io::BvhFile bvh = io::read_bvh(out() / "result.bvh");
+  const Result camera = cli(demo_args(dir_ / "camera", "-q --origin camera"));
+  ASSERT_EQ(camera.exit_code, 0) << camera.err;
+  const io::BvhFile bvh = io::read_bvh(dir_ / "camera" / "result.bvh");
   EXPECT_EQ(bvh.frames, kFrames);
   EXPECT_NEAR(bvh.fps(), 60.0, 1e-6);
   EXPECT_GE(bvh.joints.size(), 24u);
   const body::BodyModel body = body::BodyModel::default_body();
-  const motion::Motion m = motion::load_motion(out() / "result.bvh", body);
+  const motion::Motion m = motion::load_motion(dir_ / "camera" / "result.bvh", body);
   ASSERT_EQ(m.frames(), kFrames);
-  const io::NpzFile r = io::read_npz(out() / "result.npz");
+  const io::NpzFile r = io::read_npz(dir_ / "camera" / "result.npz");
   const auto pose = r.at("pose").to_f32(), tran = r.at("tran").to_f32();
   double worst_rot = 0, worst_pos = 0;
   for (int t = 0; t < kFrames; ++t) {
@@ -195,14 +207,38 @@ TEST_F(DemoCli, BvhReadsBackAsTheFusedMotionTurnedYUp) {
     const Eigen::Vector3f want(tran[t * 3], -tran[t * 3 + 1], -tran[t * 3 + 2]);
     worst_pos = std::max(worst_pos, double((m.root_positions[t] - want).norm()));
     for (int j = 0; j < 24; ++j) {
-      Eigen::Matrix3f R;
-      for (int k = 0; k < 9; ++k) R(k / 3, k % 3) = pose[(t * 24 + j) * 9 + k];
+      Eigen::Matrix3f R = result_rotation(pose, t, j);
       if (j == 0) R = Eigen::Vector3f(1, -1, -1).asDiagonal() * R;
       worst_rot = std::max(worst_rot, double((m.frame_rotations(t)[j] - R).cwiseAbs().maxCoeff()));
     }
   }
   EXPECT_LT(worst_pos, 1e-4);
   EXPECT_LT(worst_rot, 1e-4);
+}
+
+TEST_F(DemoCli, BvhStandsOnTheFloorAtTheOriginInTheGravityAlignedFrame) {
+  ASSERT_EQ(first().exit_code, 0) << first().err;
+  const body::BodyModel body = body::BodyModel::default_body();
+  const motion::Motion m = motion::load_motion(out() / "result.bvh", body);
+  ASSERT_EQ(m.frames(), kFrames);
+  const io::NpzFile r = io::read_npz(out() / "result.npz");
+  const auto pose = r.at("pose").to_f32(), tran = r.at("tran").to_f32();
+  const auto g = io::read_npz(out() / "sensors.npz").at("gravity").to_f32();
+  const Eigen::Matrix3f world_R_camera = eval::world_R_camera_gravity_aligned(Eigen::Vector3f(g[0], g[1], g[2]));
+  // One translation for the whole take: the motion is the result moved rigidly.
+  const Eigen::Vector3f offset = m.root_positions[0] - world_R_camera * Eigen::Vector3f(tran[0], tran[1], tran[2]);
+  double worst_rot = 0, worst_pos = 0;
+  for (int t = 0; t < kFrames; ++t) {
+    const Eigen::Vector3f want = world_R_camera * Eigen::Vector3f(tran[t * 3], tran[t * 3 + 1], tran[t * 3 + 2]) + offset;
+    worst_pos = std::max(worst_pos, double((m.root_positions[t] - want).norm()));
+    const Eigen::Matrix3f R0 = world_R_camera * result_rotation(pose, t, 0);
+    worst_rot = std::max(worst_rot, double((m.frame_rotations(t)[0] - R0).cwiseAbs().maxCoeff()));
+  }
+  EXPECT_LT(worst_pos, 1e-4);
+  EXPECT_LT(worst_rot, 1e-4);
+  // BVH keeps 6 decimals of centimetre-scale numbers: the floor and origin to well under a millimetre.
+  EXPECT_NEAR(motion::lowest_sole_height(m, body), 0.0f, 1e-4f);
+  EXPECT_LT(std::hypot(m.root_positions[0].x(), m.root_positions[0].z()), 1e-4f);
 }
 
 TEST_F(DemoCli, BvhOpensInAssimp) {

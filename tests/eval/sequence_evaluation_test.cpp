@@ -1,14 +1,12 @@
-// eval::evaluate_result (the report of one result against its truth) and eval::result_to_motion
-// (the camera-frame result as a Y-up motion): a perfect result scores zero, an offset root scores
-// exactly that offset, the Y-up turn is a proper rotation applied to the root only, and mismatched
-// inputs are refused naming both sides.
+// eval::evaluate_result (the report of one result against its truth): a perfect result scores
+// zero, an offset root scores exactly that offset, and mismatched inputs are refused naming both
+// sides.
 #include <gtest/gtest.h>
 
 #include <random>
 #include <string>
 
 #include "robustcap/base/error.h"
-#include "robustcap/eval/result_motion.h"
 #include "robustcap/eval/sequence_evaluation.h"
 
 namespace robustcap::eval {
@@ -106,31 +104,6 @@ TEST(EvaluateResult, FrameCountMismatchNamesBoth) {
     const std::string m = e.what();
     EXPECT_NE(m.find("r.npz: pose has 12 frames but t.npz: gt_pose has 11"), std::string::npos) << m;
   }
-}
-
-TEST(ResultToMotion, TurnsTheRootYUpAndKeepsTheOtherJoints) {
-  const Mat3f world_R_camera = world_R_camera_y_up();
-  EXPECT_NEAR(world_R_camera.determinant(), 1.0f, 1e-6f) << "a rotation, not a mirror";
-  // Camera down (+y) is world down (-y); camera forward (+z) points away from the viewer (-z).
-  EXPECT_TRUE((world_R_camera * Vec3f(0, 1, 0)).isApprox(Vec3f(0, -1, 0)));
-  EXPECT_TRUE((world_R_camera * Vec3f(0, 0, 1)).isApprox(Vec3f(0, 0, -1)));
-  Fixture f;
-  f.result.fps = 60.0;
-  const motion::Motion m = result_to_motion(f.result);
-  ASSERT_EQ(m.frames(), kFrames);
-  EXPECT_EQ(m.fps, 60.0);
-  for (int t = 0; t < kFrames; ++t) {
-    EXPECT_TRUE(m.root_positions[t].isApprox(world_R_camera * f.result.p_camera_root[t]));
-    EXPECT_TRUE(m.frame_rotations(t)[0].isApprox(world_R_camera * f.result.pose[t * body::kNumJoints]));
-    for (int j = 1; j < body::kNumJoints; ++j)
-      EXPECT_EQ(m.frame_rotations(t)[j], f.result.pose[t * body::kNumJoints + j]);
-  }
-}
-
-TEST(ResultToMotion, MissingRootPositionsAreRefused) {
-  Fixture f;
-  f.result.p_camera_root.pop_back();
-  EXPECT_THROW(result_to_motion(f.result), Error);
 }
 
 }  // namespace

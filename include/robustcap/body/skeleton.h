@@ -43,5 +43,7 @@ inline constexpr std::array<int, kNumLandmarks> kLandmarkJointOverride = {
     -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, 16, 17, 18, 19, 20, 21,
     -1, -1, -1, -1, -1, -1, 1,  2,  4,  5,  7,  8,  -1, -1, -1, -1};
 std::string_view landmark_name(int landmark) noexcept;  // "nose", "left_eye_inner", ...
+// The landmarks on the soles: left heel, right heel, left foot index, right foot index.
+inline constexpr std::array<int, 4> kSoleLandmarks = {29, 30, 31, 32};
 
 }  // namespace robustcap::body
