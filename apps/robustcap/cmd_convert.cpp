@@ -1,10 +1,17 @@
 // robustcap convert: any motion reader to any motion writer, by extension, with resampling.
 #include <cstdio>
+#include <filesystem>
+#include <optional>
 #include <string>
 
 #include "command_registry.h"
+#include "origin_option.h"
 #include "robustcap/base/error.h"
 #include "robustcap/body/body_model.h"
+#include "robustcap/eval/result_motion.h"
+#include "robustcap/fusion/estimator_options.h"
+#include "robustcap/fusion/sequence_runner.h"
+#include "robustcap/io/npy.h"
 #include "robustcap/motion/motion_file.h"
 #include "robustcap/motion/resample.h"
 
@@ -19,8 +26,30 @@ struct ConvertArgs {
   bool keep_rest_frame = false;
   std::string body;
   std::string asf;
+  std::string origin;
+  std::string sensors;
   bool quiet = false;
 };
+
+bool is_npz(const std::string& path) {
+  std::string ext = std::filesystem::path(path).extension().string();
+  for (char& c : ext) c = static_cast<char>(c >= 'A' && c <= 'Z' ? c - 'A' + 'a' : c);
+  return ext == ".npz";
+}
+
+// A result file of `robustcap run` or the demo, into the output frame; the gravity of the sensor
+// file it came from (--sensors), else the estimator's default, as `run` would have used.
+motion::Motion motion_from_result(const io::NpzFile& npz, const ConvertArgs& args, const body::BodyModel& body) {
+  eval::ResultMotionOptions frame{.origin = output_origin(args.origin),
+                                  .camera_gravity = fusion::EstimatorOptions{}.camera_gravity};
+  if (!args.sensors.empty()) {
+    const fusion::SensorRecording recording = fusion::read_sensor_recording(args.sensors);
+    if (recording.gravity) frame.camera_gravity = *recording.gravity;
+  }
+  motion::Motion m = eval::result_to_motion(fusion::read_result(npz), body, frame);
+  m.source = npz.source();
+  return m;
+}
 
 int run_convert(const ConvertArgs& args) {
   motion::LoadOptions options;
@@ -32,7 +61,17 @@ int run_convert(const ConvertArgs& args) {
   options.asf = args.asf;
   const body::BodyModel body = args.body.empty() ? body::BodyModel::default_body() : body::BodyModel::load_smpl_npz(args.body);
   motion::LoadReport report;
-  const motion::Motion source = motion::load_motion(args.input, body, options, &report);
+  motion::Motion source;
+  std::optional<io::NpzFile> npz;
+  if (is_npz(args.input)) npz = io::read_npz(args.input);
+  if (npz && fusion::is_result_layout(*npz)) {
+    source = motion_from_result(*npz, args, body);
+    report.kind = "robustcap result, origin " + args.origin;
+  } else {
+    if (!args.sensors.empty())
+      throw Error(ErrorKind::kUsage, "--sensors: only a result file (pose, tran) takes it; " + args.input + " is a motion file");
+    source = motion::load_motion(args.input, body, options, &report);
+  }
   const motion::Motion out = motion::resample(source, args.fps);
   motion::save_motion(args.output, out, body);
   if (!args.quiet) {
@@ -56,7 +95,8 @@ const CommandRegistration registration(
       app.description(
           "Convert a motion file to another format, retargeted onto the 24-joint body and resampled.\n"
           "Readers by extension: .bvh (MotionBuilder v1/v2 and lower-case, 3ds Max, Acclaim bone names, Daz/Poser,\n"
-          "MakeHuman, SMPL-named), .amc (with its .asf), .npz (AMASS layout). Writers: .bvh (SMPL joint names) and .npz (AMASS layout, Z-up).");
+          "MakeHuman, SMPL-named), .amc (with its .asf), .npz (AMASS layout, or a result file of run/demo: pose, tran,\n"
+          "written in the output frame of --origin). Writers: .bvh (SMPL joint names) and .npz (AMASS layout, Z-up).");
       app.add_option("input", args->input, "Motion file to read (.bvh, .amc or AMASS .npz)")->required();
       app.add_option("-o,--output", args->output, "File to write (.bvh or .npz), chosen by extension")->required();
       app.add_option("--fps", args->fps, "Output frame rate in Hz; rotations slerped, positions interpolated")
@@ -70,6 +110,11 @@ const CommandRegistration registration(
                    "first pose (joints turning faster than 600 deg/s in the first 0.5 s) are dropped: they are not motion");
       app.add_option("--body", args->body, "SMPL model .npz to retarget onto (default: the built-in mean body)");
       app.add_option("--asf", args->asf, "Skeleton for an .amc input (default: the .asf beside it)");
+      add_origin_option(app, args->origin);
+      app.add_option("--sensors", args->sensors,
+                     "For a result input: the sensor file it was made from, whose gravity sets the output frame's "
+                     "up (default: the estimator's default gravity, as run uses for a file without one)")
+          ->check(CLI::ExistingFile);
       app.add_flag("-q,--quiet", args->quiet, "Print nothing on success");
       return [args] { return run_convert(*args); };
     });

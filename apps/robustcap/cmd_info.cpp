@@ -37,8 +37,11 @@ void print_placement(const motion::Motion& m) {
   if (m.frames() == 0) return;
   const body::BodyModel body = body::BodyModel::default_body();
   const math::Vec3f& root = m.root_positions.front();
+  // Four decimals: a value that rounds to zero prints as 0.0000, not -0.0000.
+  const auto shown = [](double v) { return std::abs(v) < 5e-5 ? 0.0 : v; };
   std::printf("lowest_sole_m: %.4f\nlowest_joint_m: %.4f\nfirst_root_horizontal_m: %.4f\n",
-              motion::lowest_sole_height(m, body), motion::lowest_joint_height(m, body), std::hypot(root.x(), root.z()));
+              shown(motion::lowest_sole_height(m, body)), shown(motion::lowest_joint_height(m, body)),
+              shown(std::hypot(root.x(), root.z())));
 }
 
 int run_info(const std::string& path, const std::string& asf) {

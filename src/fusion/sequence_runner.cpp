@@ -184,4 +184,53 @@ void write_result_file(const std::filesystem::path& path, const SequenceResult& 
   io::write_npz(path, to_result_npz(result, path.string()));
 }
 
+bool is_result_layout(const io::NpzFile& npz) noexcept { return npz.contains("pose") && npz.contains("tran"); }
+
+SequenceResult read_result(const io::NpzFile& npz) {
+  const std::string& src = npz.source();
+  const io::NpyArray& pose_array = f32_array(npz, "pose", {-1, body::kNumJoints, 3, 3});
+  const int T = static_cast<int>(pose_array.shape[0]);
+  const std::vector<float> pose = pose_array.to_f32();
+  const std::vector<float> tran = f32_array(npz, "tran", {T, 3}).to_f32();
+  SequenceResult r;
+  r.frames = T;
+  r.fps = kNetworkFps;
+  r.pose.resize(static_cast<std::size_t>(T) * body::kNumJoints);
+  r.p_camera_root.resize(static_cast<std::size_t>(T));
+  r.confidence.assign(static_cast<std::size_t>(T), 0.0f);
+  r.contact.assign(static_cast<std::size_t>(T), {0.0f, 0.0f});
+  if (npz.contains("confidence")) r.confidence = f32_array(npz, "confidence", {T}).to_f32();
+  if (npz.contains("contact")) {
+    const std::vector<float> c = f32_array(npz, "contact", {T, 2}).to_f32();
+    for (int t = 0; t < T; ++t) r.contact[static_cast<std::size_t>(t)] = {c[2 * t], c[2 * t + 1]};
+  }
+  const EstimatorOptions defaults;
+  for (int t = 0; t < T; ++t) {
+    for (int j = 0; j < body::kNumJoints; ++j) {
+      Mat3f R;
+      for (int k = 0; k < 9; ++k) R(k / 3, k % 3) = pose[(static_cast<std::size_t>(t) * body::kNumJoints + j) * 9 + k];
+      const float orth = R.allFinite() ? (R.transpose() * R - Mat3f::Identity()).cwiseAbs().maxCoeff() : INFINITY;
+      const float det = R.determinant();
+      if (!(orth <= kRotationTolerance) || !(std::abs(det - 1.0f) <= kRotationTolerance))
+        fail(ErrorKind::kValue, src + ": pose frame " + std::to_string(t) + " joint " + std::to_string(j) +
+                                    ": expected a rotation matrix (|R^T R - I| <= 1e-3, det 1), got |R^T R - I| = " +
+                                    std::to_string(orth) + ", det = " + std::to_string(det));
+      r.pose[static_cast<std::size_t>(t) * body::kNumJoints + j] = R;
+    }
+    const Vec3f p(tran[t * 3], tran[t * 3 + 1], tran[t * 3 + 2]);
+    if (!p.allFinite())
+      fail(ErrorKind::kValue, src + ": tran frame " + std::to_string(t) + ": expected finite values, got a NaN or inf");
+    r.p_camera_root[static_cast<std::size_t>(t)] = p;
+    const float c = r.confidence[static_cast<std::size_t>(t)];
+    const auto& k = r.contact[static_cast<std::size_t>(t)];
+    if (!std::isfinite(c) || !std::isfinite(k[0]) || !std::isfinite(k[1]))
+      fail(ErrorKind::kValue, src + ": confidence or contact frame " + std::to_string(t) +
+                                  ": expected finite values, got a NaN or inf");
+    r.regime.push_back(c >= defaults.conf_hi   ? ConfidenceRegime::kHigh
+                       : c > defaults.conf_lo ? ConfidenceRegime::kLerp
+                                              : ConfidenceRegime::kLow);
+  }
+  return r;
+}
+
 }  // namespace robustcap::fusion

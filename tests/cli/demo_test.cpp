@@ -241,6 +241,41 @@ TEST_F(DemoCli, BvhStandsOnTheFloorAtTheOriginInTheGravityAlignedFrame) {
   EXPECT_LT(std::hypot(m.root_positions[0].x(), m.root_positions[0].z()), 1e-4f);
 }
 
+TEST_F(DemoCli, ConvertOfTheResultFileWritesTheDemosBvh) {
+  ASSERT_EQ(first().exit_code, 0) << first().err;
+  const Result r = cli("convert " + (out() / "result.npz").string() + " -o " + (dir_ / "c.bvh").string() +
+                       " --sensors " + (out() / "sensors.npz").string() + " -q");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const body::BodyModel body = body::BodyModel::default_body();
+  const motion::Motion demo = motion::load_motion(out() / "result.bvh", body);
+  const motion::Motion converted = motion::load_motion(dir_ / "c.bvh", body);
+  ASSERT_EQ(converted.frames(), demo.frames());
+  double worst_pos = 0, worst_rot = 0;
+  for (int t = 0; t < demo.frames(); ++t) {
+    worst_pos = std::max(worst_pos, double((converted.root_positions[t] - demo.root_positions[t]).norm()));
+    for (int j = 0; j < 24; ++j)
+      worst_rot = std::max(worst_rot,
+                           double((converted.frame_rotations(t)[j] - demo.frame_rotations(t)[j]).cwiseAbs().maxCoeff()));
+  }
+  EXPECT_LT(worst_pos, 1e-5);
+  EXPECT_LT(worst_rot, 1e-5);
+}
+
+TEST_F(DemoCli, ConvertRefusesABrokenResultAndSensorsForAMotionFile) {
+  ASSERT_EQ(first().exit_code, 0) << first().err;
+  io::NpzFile broken = io::read_npz(out() / "result.npz");
+  std::vector<float> pose = broken.at("pose").to_f32();
+  pose[(3 * 24 + 5) * 9] = 2.0f;  // frame 3, joint 5: no longer a rotation
+  broken.set("pose", io::NpyArray::from_f32({kFrames, 24, 3, 3}, pose));
+  io::write_npz(dir_ / "broken.npz", broken);
+  expect_error("convert " + (dir_ / "broken.npz").string() + " -o " + (dir_ / "b.bvh").string(),
+               "broken.npz: pose frame 3 joint 5: expected a rotation matrix");
+  EXPECT_FALSE(fs::exists(dir_ / "b.bvh"));
+  expect_error("convert " + (fs::path(ROBUSTCAP_SOURCE_DIR) / "data" / "cmu" / "02_01.bvh").string() + " -o " +
+                   (dir_ / "m.bvh").string() + " --sensors " + (out() / "sensors.npz").string(),
+               "--sensors: only a result file");
+}
+
 TEST_F(DemoCli, BvhOpensInAssimp) {
   ASSERT_EQ(first().exit_code, 0) << first().err;
   if (shell("command -v assimp").exit_code != 0) GTEST_SKIP() << "assimp (Debian assimp-utils) is not installed";

@@ -81,4 +81,13 @@ void run_sequence(Estimator& estimator, const SensorRecording& recording, Sequen
 io::NpzFile to_result_npz(const SequenceResult& result, const std::string& source);
 void write_result_file(const std::filesystem::path& path, const SequenceResult& result);
 
+// Whether the archive has the result file's two motion arrays, pose and tran (and is not an AMASS
+// file, whose names are poses and trans).
+bool is_result_layout(const io::NpzFile& npz) noexcept;
+// Reads a result file back (at kNetworkFps, the rate results are written at): pose [T,24,3,3] and
+// tran [T,3] float32 required, confidence [T] and contact [T,2] when present (else 0); every rotation
+// within 1e-3 of one and every value finite. The regime of each frame follows from its confidence
+// and the default conf_lo/conf_hi. Throws robustcap::Error naming the file, array, frame and joint.
+SequenceResult read_result(const io::NpzFile& npz);
+
 }  // namespace robustcap::fusion
