@@ -38,8 +38,9 @@ frames_of() {
 "$cli" demo -q -o "$work/demo"
 blender_check "$work/demo/result.bvh" --bones 24 --fps 60 --frames "$(frames_of "$work/demo/sensors.npz" imu_ori)"
 
-# `run --bvh` on a synthesised walk seen by a random camera, as BVH and as AMASS.
-"$cli" synth "$source_dir/data/cmu/02_01.bvh" -o "$work/walk.npz" --seed 4 --vision light -q
+# `run --bvh` on a synthesised walk seen by a random camera (seed 5: tilted 28 degrees from level), as
+# BVH and as AMASS.
+"$cli" synth "$source_dir/data/cmu/02_01.bvh" -o "$work/walk.npz" --seed 5 --vision light -q
 "$cli" run -q "$work/walk.npz" -o "$work/walk_result.npz" --bvh "$work/walk.bvh"
 "$cli" run -q "$work/walk.npz" -o "$work/walk_result.npz" --bvh "$work/walk_amass.npz"
 frames=$(frames_of "$work/walk.npz" imu_ori)
