@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <initializer_list>
+#include <limits>
 
 #include "robustcap/base/error.h"
 
@@ -209,7 +210,8 @@ SequenceResult read_result(const io::NpzFile& npz) {
     for (int j = 0; j < body::kNumJoints; ++j) {
       Mat3f R;
       for (int k = 0; k < 9; ++k) R(k / 3, k % 3) = pose[(static_cast<std::size_t>(t) * body::kNumJoints + j) * 9 + k];
-      const float orth = R.allFinite() ? (R.transpose() * R - Mat3f::Identity()).cwiseAbs().maxCoeff() : INFINITY;
+      const float orth = R.allFinite() ? (R.transpose() * R - Mat3f::Identity()).cwiseAbs().maxCoeff()
+                                   : std::numeric_limits<float>::infinity();
       const float det = R.determinant();
       if (!(orth <= kRotationTolerance) || !(std::abs(det - 1.0f) <= kRotationTolerance))
         fail(ErrorKind::kValue, src + ": pose frame " + std::to_string(t) + " joint " + std::to_string(j) +
