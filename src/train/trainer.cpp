@@ -121,8 +121,10 @@ struct Sequence {
 // The frames of a camera-net sample whose mean landmark confidence is above the recipe's
 // loss_min_confidence (the landmarks' confidence is every third value after the 72 IMU inputs).
 torch::Tensor confident_frames(const torch::Tensor& inputs, float min_confidence) {
-  constexpr int kImuInputs = 18 + 54;
-  const auto confidence = inputs.narrow(1, kImuInputs, 33 * 3).view({inputs.size(0), 33, 3}).select(2, 2).mean(1);
+  constexpr int kImuInputs = body::kNumImus * (3 + 9);  // accelerations, then orientations
+  constexpr int kLandmarks = body::kNumLandmarks;        // then (x, y, confidence) per landmark
+  const auto confidence =
+      inputs.narrow(1, kImuInputs, kLandmarks * 3).view({inputs.size(0), kLandmarks, 3}).select(2, 2).mean(1);
   return torch::nonzero(confidence > min_confidence).view({-1});
 }
 
