@@ -14,7 +14,7 @@ packages=(
   libtorch-dev libopenblas0-openmp
   python3 python3-numpy python3-torch
   libcivetweb-dev libsimdjson-dev ffmpeg chromium
-  assimp-utils blender
+  assimp-utils blender liblo-tools
   nodejs
   clang libclang-rt-14-dev
 )

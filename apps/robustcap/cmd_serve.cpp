@@ -6,9 +6,11 @@
 #include <optional>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "command_registry.h"
 #include "default_model.h"
+#include "origin_option.h"
 #include "robustcap/base/error.h"
 #include "robustcap/body/body_model.h"
 #include "robustcap/fusion/method_weights.h"
@@ -19,7 +21,8 @@ namespace robustcap::cli {
 namespace {
 
 struct ServeArgs {
-  std::string weights, body, calibration;
+  std::string weights, body, calibration, origin = "start";
+  std::vector<float> vmc_offset;
   live::ServerOptions server;
   int max_subjects = 4;
   bool paper_options = false;
@@ -38,6 +41,8 @@ int run_serve(ServeArgs& args) {
   const body::BodyModel body = args.body.empty() ? body::BodyModel::default_body() : body::BodyModel::load_smpl_npz(args.body);
   std::optional<live::Calibration> calibration;
   if (!args.calibration.empty()) calibration = live::load_calibration(args.calibration);
+  args.server.output_frame.origin = output_origin(args.origin);
+  if (!args.vmc_offset.empty()) args.server.vmc.offset = math::Vec3f(args.vmc_offset[0], args.vmc_offset[1], args.vmc_offset[2]);
   live::EngineOptions engine;
   engine.max_subjects = args.max_subjects;
   if (args.paper_options) engine.estimator = fusion::EstimatorOptions{};
@@ -45,10 +50,11 @@ int run_serve(ServeArgs& args) {
   live::Server server(weights, body, calibration, engine, args.server);
   server.start();
   const std::string host = args.server.bind_address;
-  std::printf("serve: udp %s:%d, http http://%s:%d/ (viewer; /stats), unity %s:%d, vmc %s, recording %s\n", host.c_str(),
-              server.udp_port(), host.c_str(), server.http_port(), host.c_str(), server.unity_port(),
+  std::printf("serve: udp %s:%d, http http://%s:%d/ (viewer; /stats), unity %s:%d, vmc %s, recording %s, origin %s%s\n",
+              host.c_str(), server.udp_port(), host.c_str(), server.http_port(), host.c_str(), server.unity_port(),
               args.server.vmc_target.empty() ? "off" : args.server.vmc_target.c_str(),
-              args.server.record_path.empty() ? "off" : args.server.record_path.c_str());
+              args.server.record_path.empty() ? "off" : args.server.record_path.c_str(), args.origin.c_str(),
+              args.server.output_frame.face_forward ? ", facing +Z" : "");
   std::fflush(stdout);
   if (args.duration_s > 0) {
     timespec timeout{static_cast<time_t>(args.duration_s), static_cast<long>((args.duration_s - static_cast<time_t>(args.duration_s)) * 1e9)};
@@ -90,6 +96,32 @@ const CommandRegistration registration("serve", 60, [](CLI::App& app) -> RunFunc
       ->capture_default_str();
   app.add_option("--http-port", args->server.http_port, "HTTP/WebSocket port (0: any free port, -1: off)")->capture_default_str();
   app.add_option("--vmc", args->server.vmc_target, "Send VMC (OSC/UDP) to HOST:PORT, e.g. 127.0.0.1:39539");
+  app.add_option("--origin", args->origin,
+                 "Frame of VMC and the viewer: start = gravity-aligned, Y up, the soles on the floor (y = 0: the "
+                 "estimator's floor once it has one, else the lowest sole of the first frames) and the first root "
+                 "at the horizontal origin; camera = the output before the output frame (model frame, root where "
+                 "the camera saw it). The Unity stream keeps the authors' convention either way (docs/output-frame.md)")
+      ->check(CLI::IsMember({"start", "camera"}))
+      ->capture_default_str();
+  app.add_flag("--face-forward", args->server.output_frame.face_forward,
+               "Turn the output frame about Y so that the body faces +Z at its first frame (default: a person "
+               "facing the camera faces +Z); --origin start only");
+  app.add_option("--floor-follow-s", args->server.output_frame.floor_follow_s,
+                 "Seconds the floor takes to follow the soles while a foot is on the ground (--origin start): "
+                 "shorter keeps the feet on the floor through the estimator's vertical drift, longer smooths the "
+                 "root's height; in the air the floor stays, so jumps show")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  app.add_option("--vmc-scale", args->server.vmc.scale,
+                 "Multiply every VMC position (root, hips height, bone offsets) by this: the avatar's height over the "
+                 "body's, so that a smaller or larger avatar keeps its feet on the floor; --origin start only")
+      ->check(CLI::Range(1e-3, 100.0))
+      ->capture_default_str();
+  app.add_option("--vmc-offset", args->vmc_offset,
+                 "X,Y,Z metres added to VMC's /VMC/Ext/Root/Pos after scaling (Unity's frame: +X right, +Y up, "
+                 "+Z the avatar's front); --origin start only")
+      ->expected(3)
+      ->delimiter(',');
   app.add_option("--unity-port", args->server.unity_port, "TCP port of the authors' Unity stream (0: any, -1: off)")
       ->capture_default_str();
   app.add_option("--record", args->server.record_path,

@@ -110,6 +110,11 @@ std::uint64_t LiveEngine::frames(int subject) const noexcept {
   return subject >= 0 && subject < static_cast<int>(subjects_.size()) ? subjects_[subject]->frames : 0;
 }
 
+Vec3f LiveEngine::camera_gravity(int subject) const noexcept {
+  return subject >= 0 && subject < static_cast<int>(subjects_.size()) ? subjects_[subject]->estimator.gravity()
+                                                                      : Vec3f(0.0f, 1.0f, 0.0f);
+}
+
 Status LiveEngine::handle(const Packet& packet, PoseFrame& out, HandleResult& result) noexcept {
   if (packet.subject >= subjects_.size())
     return Status::failure(ErrorKind::kValue, "subject %u: expected 0..%d (serve --max-subjects)", packet.subject,

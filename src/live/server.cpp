@@ -91,7 +91,9 @@ struct Appender {
 }  // namespace
 
 
-std::size_t format_pose_json(const PoseFrame& f, std::span<char> out) noexcept {
+std::size_t format_pose_json(const PoseFrame& f, std::span<char> out) noexcept { return format_pose_json(f, nullptr, out); }
+
+std::size_t format_pose_json(const PoseFrame& f, const PlacedPose* placed, std::span<char> out) noexcept {
   Appender a{out};
   a("{\"type\":\"pose\",\"subject\":%u,\"seq\":%u,\"t_ns\":%lld,\"frame\":%llu,\"confidence\":%.9g,\"contact\":[",
     f.subject, f.sequence, static_cast<long long>(f.t_ns), static_cast<unsigned long long>(f.frame),
@@ -106,7 +108,15 @@ std::size_t format_pose_json(const PoseFrame& f, std::span<char> out) noexcept {
     if (j) a(",");
     a.floats(f.local_rotations[j].data(), 9);
   }
-  a("]}");
+  a("]");
+  if (placed) {
+    a(",\"origin\":\"start\",\"world_R_root\":[");
+    a.floats(placed->world_R_root.data(), 9);
+    a("],\"p_world_root\":[");
+    a.floats(placed->p_world_root.data(), 3);
+    a("],\"floor_y\":%.9g", static_cast<double>(placed->floor_y));
+  }
+  a("}");
   return a.ok ? a.n : 0;
 }
 
@@ -132,6 +142,8 @@ void ServerOptions::validate() const {
   if (max_packet_bytes < 64 || max_packet_bytes > 1 << 20)
     throw Error(ErrorKind::kValue, "ServerOptions.max_packet_bytes: expected 64..1048576, got " + std::to_string(max_packet_bytes));
   calibration_flow.validate();
+  output_frame.validate();
+  vmc.validate();
   if (!(stats_log_interval_s >= 0) || !std::isfinite(stats_log_interval_s))
     throw Error(ErrorKind::kValue, "ServerOptions.stats_log_interval_s: expected >= 0");
   if (!vmc_target.empty()) {
@@ -156,6 +168,8 @@ struct Server::Impl {
   std::mutex process_mutex;  // engine, recording and outputs: one packet at a time
   Packet packet;
   PoseFrame pose;
+  std::vector<OutputFrame> output_frames;  // one per subject (the frame of VMC and the viewer)
+  PlacedPose placed;
   OscWriter osc{16384};
   std::vector<char> json_buffer = std::vector<char>(kPoseJsonMaxBytes);
   std::vector<char> unity_buffer = std::vector<char>(4096);
@@ -182,6 +196,8 @@ struct Server::Impl {
        ServerOptions so)
       : weights(w), body(b), options(std::move(so)), engine(w, b, std::move(c), std::move(eo)) {
     options.validate();
+    output_frames.reserve(static_cast<std::size_t>(engine.options().max_subjects));
+    for (int k = 0; k < engine.options().max_subjects; ++k) output_frames.emplace_back(body, options.output_frame);
   }
 
   Status submit(std::span<const std::uint8_t> bytes) noexcept {
@@ -241,8 +257,13 @@ struct Server::Impl {
   void publish(const PoseFrame& f) noexcept {
     counters.poses.fetch_add(1, std::memory_order_relaxed);
     if (recording) recording->write_output(f);
+    const bool at_start = options.output_frame.origin == eval::OutputOrigin::kStart;
+    if (at_start) output_frames[f.subject].place(f, engine.camera_gravity(f.subject), placed);
     if (vmc_fd >= 0) {
-      encode_vmc_frame(f, body, static_cast<float>(static_cast<double>(f.frame) / 60.0), osc);
+      if (at_start)
+        encode_vmc_frame(f, placed, body, options.vmc, osc);
+      else
+        encode_vmc_frame(f, body, static_cast<float>(static_cast<double>(f.frame) / 60.0), osc);
       const auto b = osc.bytes();
       if (osc.overflowed() || ::sendto(vmc_fd, b.data(), b.size(), MSG_DONTWAIT, reinterpret_cast<const sockaddr*>(&vmc_addr),
                                        sizeof vmc_addr) != static_cast<ssize_t>(b.size()))
@@ -250,7 +271,7 @@ struct Server::Impl {
     }
     std::lock_guard lock(clients_mutex);
     if (!viewers.empty()) {
-      const std::size_t n = format_pose_json(f, json_buffer);
+      const std::size_t n = format_pose_json(f, at_start ? &placed : nullptr, json_buffer);
       for (mg_connection* c : viewers)
         if (n) mg_websocket_write(c, MG_WEBSOCKET_OPCODE_TEXT, json_buffer.data(), n);
     }

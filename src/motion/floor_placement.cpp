@@ -12,6 +12,17 @@ namespace robustcap::motion {
 
 namespace {
 
+// The lowest sole site along `up`.
+float lowest_site_height(const body::BodyModel& body, std::span<const Mat3f> global, std::span<const Vec3f> joints,
+                         const Vec3f& up) noexcept {
+  float lowest = std::numeric_limits<float>::infinity();
+  for (int landmark : body::kSoleLandmarks) {
+    const Vec3f sole = body::site_position(body, body.landmark_sites()[static_cast<std::size_t>(landmark)], global, joints);
+    lowest = std::min(lowest, sole.dot(up));
+  }
+  return lowest;
+}
+
 struct LowestPoints {
   float joint_y = std::numeric_limits<float>::infinity();
   float sole_y = std::numeric_limits<float>::infinity();
@@ -28,15 +39,19 @@ LowestPoints lowest_points(const Motion& motion, const body::BodyModel& body) {
     body::forward_kinematics(body, std::span<const Mat3f>(motion.frame_rotations(t), body::kNumJoints),
                              motion.root_positions[static_cast<std::size_t>(t)], global, joints);
     for (const Vec3f& joint : joints) lowest.joint_y = std::min(lowest.joint_y, joint.y());
-    for (int landmark : body::kSoleLandmarks) {
-      const Vec3f sole = body::site_position(body, body.landmark_sites()[static_cast<std::size_t>(landmark)], global, joints);
-      lowest.sole_y = std::min(lowest.sole_y, sole.y());
-    }
+    lowest.sole_y = std::min(lowest.sole_y, lowest_site_height(body, global, joints, Vec3f::UnitY()));
   }
   return lowest;
 }
 
 }  // namespace
+
+float lowest_sole_height(const body::BodyModel& body, std::span<const Mat3f> global, std::span<const Vec3f> joints,
+                         const Vec3f& up) noexcept {
+  float lowest = lowest_site_height(body, global, joints, up);
+  for (const Vec3f& joint : joints) lowest = std::min(lowest, joint.dot(up));
+  return lowest;
+}
 
 float lowest_sole_height(const Motion& motion, const body::BodyModel& body) {
   const LowestPoints lowest = lowest_points(motion, body);

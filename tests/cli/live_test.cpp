@@ -1,7 +1,8 @@
 // End-to-end on loopback: `robustcap simulate` streams a CMU clip to `robustcap serve`; the poses
 // received over WebSocket and over VMC (an OSC parser written here, independent of the server's
 // encoder) match `robustcap run` on the same sensors, in order, none missing; the recording
-// replays bit-exactly. Every wait is bounded.
+// replays bit-exactly; `--origin camera` sends byte for byte what the server sent before the output
+// frame (tests/data/live/legacy_output). Every wait is bounded.
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <poll.h>
@@ -30,6 +31,7 @@
 
 #include "cli_runner.h"
 #include "serve_process.h"
+#include "ws_client.h"
 
 namespace fs = std::filesystem;
 
@@ -47,6 +49,7 @@ using testing::port_after;
 using testing::run_cli;
 using testing::ServeProcess;
 using testing::TestDir;
+using testing::WsClient;
 
 // ---- an OSC parser (OSC 1.0: big-endian, 4-byte padded strings) ----
 struct OscMessage {
@@ -103,65 +106,6 @@ bool parse_osc_bundle(const std::uint8_t* data, std::size_t size, std::vector<Os
   return true;
 }
 
-// ---- a WebSocket client (RFC 6455, receive side only) ----
-class WsClient {
- public:
-  bool connect(int port, const std::string& path) {
-    fd_ = ::socket(AF_INET, SOCK_STREAM, 0);
-    sockaddr_in a{};
-    a.sin_family = AF_INET;
-    a.sin_port = htons(static_cast<std::uint16_t>(port));
-    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    if (::connect(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) return false;
-    const std::string req = "GET " + path + " HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
-                            "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n";
-    if (::send(fd_, req.data(), req.size(), 0) != static_cast<ssize_t>(req.size())) return false;
-    std::string head;
-    char c;
-    while (head.find("\r\n\r\n") == std::string::npos) {
-      if (!read_exact(reinterpret_cast<std::uint8_t*>(&c), 1, 5000)) return false;
-      head += c;
-    }
-    return head.rfind("HTTP/1.1 101", 0) == 0;
-  }
-  // The next text message, or false after `timeout_ms` without one.
-  bool next_text(std::string& out, int timeout_ms) {
-    std::uint8_t h[2];
-    if (!read_exact(h, 2, timeout_ms)) return false;
-    std::uint64_t n = h[1] & 0x7f;
-    if (n == 126) {
-      std::uint8_t b[2];
-      if (!read_exact(b, 2, 1000)) return false;
-      n = (b[0] << 8) | b[1];
-    } else if (n == 127) {
-      std::uint8_t b[8];
-      if (!read_exact(b, 8, 1000)) return false;
-      n = 0;
-      for (int k = 0; k < 8; ++k) n = (n << 8) | b[k];
-    }
-    out.resize(n);
-    if (n && !read_exact(reinterpret_cast<std::uint8_t*>(out.data()), n, 1000)) return false;
-    return (h[0] & 0x0f) == 1 ? true : next_text(out, timeout_ms);
-  }
-  ~WsClient() {
-    if (fd_ >= 0) ::close(fd_);
-  }
-
- private:
-  bool read_exact(std::uint8_t* p, std::size_t n, int timeout_ms) {
-    while (n) {
-      pollfd pf{fd_, POLLIN, 0};
-      if (::poll(&pf, 1, timeout_ms) <= 0) return false;
-      const ssize_t r = ::recv(fd_, p, n, 0);
-      if (r <= 0) return false;
-      p += r;
-      n -= static_cast<std::size_t>(r);
-    }
-    return true;
-  }
-  int fd_ = -1;
-};
-
 class LiveCli : public ::testing::Test {
  protected:
   TestDir dir_{"robustcap_cli_live"};
@@ -184,7 +128,7 @@ TEST_F(LiveCli, SimulatedRigToServerMatchesRunOverWebSocketAndVmc) {
   const fs::path rec = dir_ / "session.rec";
   const std::string line = server_.start(dir_, {"--weights", kWeights.string(), "--udp-port", "0", "--http-port", "0",
                                                 "--unity-port", "-1", "--vmc", vmc_target, "--record", rec.string(),
-                                                "-q"});
+                                                "--origin", "camera", "-q"});
   ASSERT_FALSE(line.empty()) << server_.errors();
   const int udp_port = port_after(line, "udp 127.0.0.1:");
   const int http_port = port_after(line, "http://127.0.0.1:");
@@ -295,6 +239,100 @@ TEST_F(LiveCli, SimulatedRigToServerMatchesRunOverWebSocketAndVmc) {
   EXPECT_NE(replay.output.find("120 recorded poses, 120 replayed: bit-exact"), std::string::npos) << replay.output;
 }
 
+// A UDP socket on a free loopback port that keeps every datagram (bounded waits).
+class UdpSink {
+ public:
+  UdpSink() {
+    fd_ = ::socket(AF_INET, SOCK_DGRAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    ::bind(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a);
+    socklen_t len = sizeof a;
+    ::getsockname(fd_, reinterpret_cast<sockaddr*>(&a), &len);
+    port_ = ntohs(a.sin_port);
+    const int big = 8 << 20;
+    ::setsockopt(fd_, SOL_SOCKET, SO_RCVBUF, &big, sizeof big);
+  }
+  ~UdpSink() { ::close(fd_); }
+  int port() const { return port_; }
+  // Datagrams until `count` arrived or `quiet_ms` pass without one.
+  std::vector<std::string> receive(std::size_t count, int quiet_ms) {
+    std::vector<std::string> out;
+    std::vector<char> buf(65536);
+    while (out.size() < count) {
+      pollfd pf{fd_, POLLIN, 0};
+      if (::poll(&pf, 1, quiet_ms) <= 0) break;
+      const ssize_t n = ::recv(fd_, buf.data(), buf.size(), 0);
+      if (n > 0) out.emplace_back(buf.data(), static_cast<std::size_t>(n));
+    }
+    return out;
+  }
+
+ private:
+  int fd_ = -1;
+  int port_ = 0;
+};
+
+// The message with its t_ns value (the sender's wall clock) blanked.
+std::string without_clock(const std::string& json) {
+  const std::string key = "\"t_ns\":";
+  const auto at = json.find(key);
+  if (at == std::string::npos) return json;
+  const auto end = json.find(',', at);
+  return json.substr(0, at + key.size()) + "T" + json.substr(end);
+}
+
+TEST_F(LiveCli, OriginCameraReproducesTheOutputBeforeTheOutputFrame) {
+  constexpr std::size_t kGoldenFrames = 30;
+  const fs::path golden = kData / "live" / "legacy_output";
+  std::vector<std::string> want_vmc;
+  {
+    std::ifstream in(golden / "vmc_seed3_30.bin", std::ios::binary);
+    std::uint8_t n4[4];
+    while (in.read(reinterpret_cast<char*>(n4), 4)) {
+      const std::uint32_t n = n4[0] | (n4[1] << 8) | (n4[2] << 16) | (std::uint32_t(n4[3]) << 24);
+      std::string d(n, '\0');
+      in.read(d.data(), n);
+      want_vmc.push_back(std::move(d));
+    }
+  }
+  std::vector<std::string> want_json;
+  {
+    std::ifstream in(golden / "viewer_seed3_30.jsonl");
+    for (std::string l; std::getline(in, l);) want_json.push_back(without_clock(l));
+  }
+  ASSERT_EQ(want_vmc.size(), kGoldenFrames);
+  ASSERT_EQ(want_json.size(), kGoldenFrames);
+
+  UdpSink vmc;
+  const std::string line = server_.start(dir_, {"--weights", kWeights.string(), "--udp-port", "0", "--http-port", "0",
+                                                "--unity-port", "-1", "--vmc", "127.0.0.1:" + std::to_string(vmc.port()),
+                                                "--origin", "camera", "-q"});
+  ASSERT_FALSE(line.empty()) << server_.errors();
+  const int udp_port = port_after(line, "udp 127.0.0.1:");
+  const int http_port = port_after(line, "http://127.0.0.1:");
+  WsClient ws;
+  ASSERT_TRUE(ws.connect(http_port, "/ws/viewer"));
+  std::vector<std::string> got_json;
+  std::thread ws_reader([&] {
+    std::string msg;
+    while (got_json.size() < kGoldenFrames && ws.next_text(msg, 15000)) got_json.push_back(without_clock(msg));
+  });
+  const CliResult sim = run_cli("simulate " + kClip.string() + " --to 127.0.0.1:" + std::to_string(udp_port) +
+                                " --fast --seed 3 --max-frames 30 -q");
+  ASSERT_EQ(sim.exit_code, 0) << sim.output;
+  const std::vector<std::string> got_vmc = vmc.receive(kGoldenFrames, 5000);
+  ws_reader.join();
+  EXPECT_EQ(server_.stop(), 0);
+  ASSERT_EQ(got_vmc.size(), kGoldenFrames);
+  ASSERT_EQ(got_json.size(), kGoldenFrames);
+  for (std::size_t t = 0; t < kGoldenFrames; ++t) {
+    EXPECT_TRUE(got_vmc[t] == want_vmc[t]) << "VMC datagram " << t << " differs from the legacy output";
+    EXPECT_EQ(got_json[t], want_json[t]) << "viewer message " << t;
+  }
+}
+
 TEST_F(LiveCli, BadOptionsAreOneLineErrors) {
   const CliResult vmc = run_cli("serve --weights " + kWeights.string() + " --vmc nohost --duration-s 1");
   EXPECT_EQ(vmc.exit_code, 2);
@@ -308,6 +346,15 @@ TEST_F(LiveCli, BadOptionsAreOneLineErrors) {
   const CliResult replay = run_cli("replay " + (dir_ / "bad.rec").string() + " --weights " + kWeights.string());
   EXPECT_EQ(replay.exit_code, 2);
   EXPECT_NE(replay.output.find("expected a robustcap recording"), std::string::npos);
+  const CliResult scale = run_cli("serve --weights " + kWeights.string() + " --vmc-scale 0 --duration-s 1");
+  EXPECT_EQ(scale.exit_code, 2);
+  EXPECT_NE(scale.output.find("--vmc-scale"), std::string::npos) << scale.output;
+  const CliResult offset = run_cli("serve --weights " + kWeights.string() + " --vmc-offset 1,2 --duration-s 1");
+  EXPECT_EQ(offset.exit_code, 2);
+  EXPECT_NE(offset.output.find("--vmc-offset"), std::string::npos) << offset.output;
+  const CliResult origin = run_cli("serve --weights " + kWeights.string() + " --origin floor --duration-s 1");
+  EXPECT_EQ(origin.exit_code, 2);
+  EXPECT_NE(origin.output.find("--origin"), std::string::npos) << origin.output;
   for (const char* cmd : {"serve", "simulate", "replay"}) {
     const CliResult help = run_cli(std::string(cmd) + " --help");
     EXPECT_EQ(help.exit_code, 0);

@@ -76,6 +76,9 @@ class LiveEngine {
   const std::optional<Calibration>& calibration() const noexcept { return calibration_; }
   // Frames produced for a subject so far.
   std::uint64_t frames(int subject) const noexcept;
+  // A subject's gravity (unit "down", camera frame: the calibration's or the last session packet's),
+  // what the live output frame (output_frame.h) aligns poses with. (0, 1, 0) outside 0..max_subjects-1.
+  Vec3f camera_gravity(int subject) const noexcept;
 
  private:
   struct Subject;  // holds its estimator, which holds the weights and the body

@@ -28,6 +28,8 @@
 
 #include "robustcap/live/calibration_flow.h"
 #include "robustcap/live/engine.h"
+#include "robustcap/live/output_frame.h"
+#include "robustcap/live/vmc.h"
 
 namespace robustcap::live {
 
@@ -47,6 +49,10 @@ struct ServerOptions {
   // unless the request names one).
   CalibrationFlowOptions calibration_flow;
   std::string calibration_output;        // where a finished calibration is saved; empty = not saved
+  // The frame of VMC and the viewer (output_frame.h): on the floor at the origin by default,
+  // origin kCamera for the output before the output frame. The Unity stream keeps the authors'.
+  OutputFrameOptions output_frame;
+  VmcOptions vmc;                        // scale and offset of the VMC avatar (output frame only)
   // Throws robustcap::Error(kValue) naming the field.
   void validate() const;
 };
@@ -108,8 +114,12 @@ class Server {
 //  "p_camera_root":[3],"camera_R_model":[9],"rotations":[216: 24 local rotations row-major,
 //  joint 0 = camera_R_root]}; floats with 9 significant digits (they read back exactly).
 inline constexpr std::size_t kPoseJsonMaxBytes = 8192;
+// In the output frame (serve --origin start) the message also carries the placed pose:
+//  ..., "origin":"start","world_R_root":[9],"p_world_root":[3],"floor_y":f}
+// (output_frame.h: right-handed, Y up, floor at y = 0, first root at the horizontal origin).
 // Writes it into `out` (NUL-terminated) and returns its length, or 0 when it does not fit.
 std::size_t format_pose_json(const PoseFrame& frame, std::span<char> out) noexcept;
+std::size_t format_pose_json(const PoseFrame& frame, const PlacedPose* placed, std::span<char> out) noexcept;
 // The authors' Unity line of spec §10.6 for one frame: 72 axis-angle numbers (root orientation in
 // the model frame), '#', the model-frame translation minus `p_model_origin`, '$'; %g formatting.
 std::size_t format_unity_frame(const PoseFrame& frame, const Vec3f& p_model_origin, std::span<char> out) noexcept;

@@ -4,11 +4,21 @@
 // this way so that Blender, game engines and other viewers show the body standing on their ground
 // plane at the origin (docs/output-frame.md).
 //
-// Whole-take, offline code: it allocates per call, not per frame.
+// The whole-take functions are offline code: they allocate per call, not per frame. The per-frame
+// ones (a posed frame's lowest sole) never allocate: the live output
+// frame (live/output_frame.h) calls them per pose.
+#include <span>
+
 #include "robustcap/body/body_model.h"
 #include "robustcap/motion/motion.h"
 
 namespace robustcap::motion {
+
+// The lowest point of one posed frame along `up` (a unit vector in the frame of `global` and
+// `joints`, which body::forward_kinematics wrote): the lower of the heel and toe sites (landmarks
+// 29-32) and every joint, as a height along `up` (metres).
+float lowest_sole_height(const body::BodyModel& body, std::span<const Mat3f> global, std::span<const Vec3f> joints,
+                         const Vec3f& up) noexcept;
 
 // The lowest point of the body over the take, Y in the motion's frame (metres): per frame the lower
 // of the heel and toe sites (landmarks 29-32, on the sole; docs/body-sites.md) and every joint, then

@@ -1,0 +1,73 @@
+#pragma once
+// A WebSocket client for the CLI tests (RFC 6455, receive side only): connects to a path of
+// `robustcap serve`'s HTTP port and reads text messages with bounded waits.
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <cstdint>
+#include <string>
+
+namespace robustcap::testing {
+
+class WsClient {
+ public:
+  bool connect(int port, const std::string& path) {
+    fd_ = ::socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_port = htons(static_cast<std::uint16_t>(port));
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    if (::connect(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) return false;
+    const std::string req = "GET " + path + " HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                            "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n";
+    if (::send(fd_, req.data(), req.size(), 0) != static_cast<ssize_t>(req.size())) return false;
+    std::string head;
+    char c;
+    while (head.find("\r\n\r\n") == std::string::npos) {
+      if (!read_exact(reinterpret_cast<std::uint8_t*>(&c), 1, 5000)) return false;
+      head += c;
+    }
+    return head.rfind("HTTP/1.1 101", 0) == 0;
+  }
+  // The next text message, or false after `timeout_ms` without one.
+  bool next_text(std::string& out, int timeout_ms) {
+    std::uint8_t h[2];
+    if (!read_exact(h, 2, timeout_ms)) return false;
+    std::uint64_t n = h[1] & 0x7f;
+    if (n == 126) {
+      std::uint8_t b[2];
+      if (!read_exact(b, 2, 1000)) return false;
+      n = (b[0] << 8) | b[1];
+    } else if (n == 127) {
+      std::uint8_t b[8];
+      if (!read_exact(b, 8, 1000)) return false;
+      n = 0;
+      for (int k = 0; k < 8; ++k) n = (n << 8) | b[k];
+    }
+    out.resize(n);
+    if (n && !read_exact(reinterpret_cast<std::uint8_t*>(out.data()), n, 1000)) return false;
+    return (h[0] & 0x0f) == 1 ? true : next_text(out, timeout_ms);
+  }
+  ~WsClient() {
+    if (fd_ >= 0) ::close(fd_);
+  }
+
+ private:
+  bool read_exact(std::uint8_t* p, std::size_t n, int timeout_ms) {
+    while (n) {
+      pollfd pf{fd_, POLLIN, 0};
+      if (::poll(&pf, 1, timeout_ms) <= 0) return false;
+      const ssize_t r = ::recv(fd_, p, n, 0);
+      if (r <= 0) return false;
+      p += r;
+      n -= static_cast<std::size_t>(r);
+    }
+    return true;
+  }
+  int fd_ = -1;
+};
+
+}  // namespace robustcap::testing
