@@ -6,7 +6,8 @@
 // server's origin, the WebGL canvas is blank, the two snapshots are (nearly) the same picture (the
 // body did not move), the HUD's counters never showed the server's packets, or the calibration
 // panel does not go from idle to a running countdown with IMU 0's prompt when "Calibrate" is clicked
-// (OUT_DIR/viewer_calibration.png). playwright-core comes
+// (OUT_DIR/viewer_calibration.png), or, in the output frame (serve --origin start), the first root is
+// not at the origin or the lowest joint leaves the floor. playwright-core comes
 // from web/node_modules (npm ci in web/).
 import { join } from 'node:path';
 import { defaultChromium, finish, fromServer, inChromium, sampleCanvas } from './browser.mjs';
@@ -49,6 +50,7 @@ async function checkViewer(page, problems) {
     poses: Number(document.getElementById('n-poses').textContent),
     subjects: document.querySelectorAll('#subjects tr').length,
     root: window.robustcapRoot,
+    placement: window.robustcapPlacement,
   }));
   // The calibration panel: idle, then "Calibrate" starts the flow on the server (POST /calibration)
   // and the panel shows step 1's prompt and its countdown.
@@ -84,6 +86,17 @@ async function checkViewer(page, problems) {
   if (hud.status !== 'connected') problems.push('HUD status: ' + hud.status);
   if (!(hud.received > 0 && hud.poses > 0)) problems.push(`HUD counters: ${hud.received} packets, ${hud.poses} poses`);
   if (!Number.isFinite(hud.confidence)) problems.push('HUD confidence: ' + hud.confidence);
+  // The output frame (serve --origin start, the default): the body on the grid at the origin. The
+  // joints stand above the soles (the ball of the foot 2-5 cm up), so the lowest joint stays between
+  // a little under the floor (the estimator's feet) and 15 cm above it.
+  const place = hud.placement || {};
+  if (place.origin === 'start') {
+    const first = (place.first_root || {})[0], range = (place.lowest_joint || {})[0];
+    if (!first || Math.hypot(first[0], first[2]) > 0.01) problems.push('first root not at the origin: ' + JSON.stringify(first));
+    if (!range || range[0] < -0.03 || range[1] > 0.15) problems.push('lowest joint off the floor: ' + JSON.stringify(range));
+  } else if (place.origin !== 'camera') {
+    problems.push('no pose placement seen: ' + JSON.stringify(place));
+  }
 }
 
 // Everything comes from the server: any other origin is a failure.
