@@ -97,10 +97,11 @@ const CommandRegistration registration("serve", 60, [](CLI::App& app) -> RunFunc
   app.add_option("--http-port", args->server.http_port, "HTTP/WebSocket port (0: any free port, -1: off)")->capture_default_str();
   app.add_option("--vmc", args->server.vmc_target, "Send VMC (OSC/UDP) to HOST:PORT, e.g. 127.0.0.1:39539");
   app.add_option("--origin", args->origin,
-                 "Frame of VMC and the viewer: start = gravity-aligned, Y up, the soles on the floor (y = 0: the "
-                 "estimator's floor once it has one, else the lowest sole of the first frames) and the first root "
-                 "at the horizontal origin; camera = the output before the output frame (model frame, root where "
-                 "the camera saw it). The Unity stream keeps the authors' convention either way (docs/output-frame.md)")
+                 "Frame of VMC and the viewer: start = gravity-aligned, Y up, the soles on the floor (y = 0 at the "
+                 "first frame's lowest sole, then following the soles while a foot is on the ground) and the first "
+                 "root at the horizontal origin; camera = the output before the output frame (model frame, the root "
+                 "where the camera saw it). The Unity stream keeps the authors' convention either way "
+                 "(docs/output-frame.md)")
       ->check(CLI::IsMember({"start", "camera"}))
       ->capture_default_str();
   app.add_flag("--face-forward", args->server.output_frame.face_forward,
