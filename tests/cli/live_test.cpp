@@ -31,7 +31,7 @@
 
 #include "cli_runner.h"
 #include "serve_process.h"
-#include "ws_client.h"
+#include "loopback.h"
 
 namespace fs = std::filesystem;
 
@@ -49,6 +49,7 @@ using testing::port_after;
 using testing::run_cli;
 using testing::ServeProcess;
 using testing::TestDir;
+using testing::UdpSink;
 using testing::WsClient;
 
 // ---- an OSC parser (OSC 1.0: big-endian, 4-byte padded strings) ----
@@ -238,41 +239,6 @@ TEST_F(LiveCli, SimulatedRigToServerMatchesRunOverWebSocketAndVmc) {
   EXPECT_EQ(replay.exit_code, 0) << replay.output;
   EXPECT_NE(replay.output.find("120 recorded poses, 120 replayed: bit-exact"), std::string::npos) << replay.output;
 }
-
-// A UDP socket on a free loopback port that keeps every datagram (bounded waits).
-class UdpSink {
- public:
-  UdpSink() {
-    fd_ = ::socket(AF_INET, SOCK_DGRAM, 0);
-    sockaddr_in a{};
-    a.sin_family = AF_INET;
-    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    ::bind(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a);
-    socklen_t len = sizeof a;
-    ::getsockname(fd_, reinterpret_cast<sockaddr*>(&a), &len);
-    port_ = ntohs(a.sin_port);
-    const int big = 8 << 20;
-    ::setsockopt(fd_, SOL_SOCKET, SO_RCVBUF, &big, sizeof big);
-  }
-  ~UdpSink() { ::close(fd_); }
-  int port() const { return port_; }
-  // Datagrams until `count` arrived or `quiet_ms` pass without one.
-  std::vector<std::string> receive(std::size_t count, int quiet_ms) {
-    std::vector<std::string> out;
-    std::vector<char> buf(65536);
-    while (out.size() < count) {
-      pollfd pf{fd_, POLLIN, 0};
-      if (::poll(&pf, 1, quiet_ms) <= 0) break;
-      const ssize_t n = ::recv(fd_, buf.data(), buf.size(), 0);
-      if (n > 0) out.emplace_back(buf.data(), static_cast<std::size_t>(n));
-    }
-    return out;
-  }
-
- private:
-  int fd_ = -1;
-  int port_ = 0;
-};
 
 // The message with its t_ns value (the sender's wall clock) blanked.
 std::string without_clock(const std::string& json) {

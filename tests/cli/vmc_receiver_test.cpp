@@ -36,7 +36,7 @@
 
 #include "cli_runner.h"
 #include "serve_process.h"
-#include "ws_client.h"
+#include "loopback.h"
 
 namespace fs = std::filesystem;
 
@@ -61,17 +61,7 @@ constexpr int kFrames = 120;
 bool have_oscdump() { return run_command("command -v oscdump > /dev/null 2>&1").exit_code == 0; }
 
 // A free UDP port on loopback (bound, read, released: oscdump binds it next).
-int free_udp_port() {
-  const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a);
-  socklen_t len = sizeof a;
-  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
-  ::close(fd);
-  return ntohs(a.sin_port);
-}
+int free_udp_port() { return testing::UdpSink().port(); }
 
 // One bundle as oscdump printed it: "TIMETAG /VMC/Ext/Bone/Pos sfffffff "Hips" x y z qx qy qz qw".
 struct Bundle {

@@ -1,6 +1,7 @@
 #pragma once
-// A WebSocket client for the CLI tests (RFC 6455, receive side only): connects to a path of
-// `robustcap serve`'s HTTP port and reads text messages with bounded waits.
+// Loopback clients for the CLI tests of `robustcap serve`: a WebSocket client (RFC 6455, receive
+// side only) for its HTTP port, and a UDP sink on a free port for what it sends (VMC). Every wait
+// is bounded.
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <poll.h>
@@ -9,6 +10,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 namespace robustcap::testing {
 
@@ -68,6 +70,41 @@ class WsClient {
     return true;
   }
   int fd_ = -1;
+};
+
+// A UDP socket on a free loopback port that keeps every datagram (bounded waits).
+class UdpSink {
+ public:
+  UdpSink() {
+    fd_ = ::socket(AF_INET, SOCK_DGRAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    ::bind(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a);
+    socklen_t len = sizeof a;
+    ::getsockname(fd_, reinterpret_cast<sockaddr*>(&a), &len);
+    port_ = ntohs(a.sin_port);
+    const int big = 8 << 20;
+    ::setsockopt(fd_, SOL_SOCKET, SO_RCVBUF, &big, sizeof big);
+  }
+  ~UdpSink() { ::close(fd_); }
+  int port() const { return port_; }
+  // Datagrams until `count` arrived or `quiet_ms` pass without one.
+  std::vector<std::string> receive(std::size_t count, int quiet_ms) {
+    std::vector<std::string> out;
+    std::vector<char> buf(65536);
+    while (out.size() < count) {
+      pollfd pf{fd_, POLLIN, 0};
+      if (::poll(&pf, 1, quiet_ms) <= 0) break;
+      const ssize_t n = ::recv(fd_, buf.data(), buf.size(), 0);
+      if (n > 0) out.emplace_back(buf.data(), static_cast<std::size_t>(n));
+    }
+    return out;
+  }
+
+ private:
+  int fd_ = -1;
+  int port_ = 0;
 };
 
 }  // namespace robustcap::testing
