@@ -183,7 +183,7 @@ int run(const EvalArgs& args) {
     if (!args.input.empty() || !args.truth.empty())
       throw Error(ErrorKind::kUsage, "--dataset runs the estimator itself: give --data and --weights, not RESULT/--truth");
     if (args.data.empty() || args.weights.empty())
-      throw Error(ErrorKind::kUsage, "--dataset needs --data DIR (holding test.pt) and --weights W");
+      throw Error(ErrorKind::kUsage, "--dataset needs --data DIR (holding test.pt, or test_occ.pt for 3dpw-occ) and --weights W");
     eval::DatasetOptions options;
     options.dataset = eval::parse_dataset_name(args.dataset);
     const eval::DatasetRun run = eval::run_dataset_protocol(args.data, args.weights, *model, options);
@@ -215,7 +215,7 @@ const CommandRegistration registration("eval", 40, [](CLI::App& app) -> RunFunct
       "and root translation error with alignment none / first frame / last frame (cm).\n"
       "  robustcap eval RESULT.npz --truth SENSORS.npz       one sequence\n"
       "  robustcap eval RESULTS_DIR --truth SENSORS_DIR      files paired by name, one row each plus the mean\n"
-      "  robustcap eval --dataset aist --data DIR --weights W   the authors' protocol on DIR/test.pt\n"
+      "  robustcap eval --dataset aist --data DIR --weights W   the authors' protocol on their DIR/test.pt\n"
       "Results hold pose [T,24,3,3], tran [T,3], confidence [T], contact [T,2] (`robustcap run`); sensor\n"
       "files hold gt_pose [T,24,3,3], gt_tran [T,3], fps and optionally episodes (`robustcap synth`).");
   app.add_option("input", args->input, "Result file (.npz) or a directory of result files");
@@ -235,8 +235,10 @@ const CommandRegistration registration("eval", 40, [](CLI::App& app) -> RunFunct
   app.add_flag("--no-translation", args->no_translation, "Do not evaluate the root translation error (moving camera)");
   app.add_option("--dataset", args->dataset,
                  "Run the authors' protocol (spec 9.1-9.2, online pass only) on a preprocessed test set: "
-                 "totalcapture, aist, 3dpw or 3dpw-occ (layout: docs/evaluation.md)");
-  app.add_option("--data", args->data, "With --dataset: directory holding test.pt (and not_aligned.txt for aist)")
+                 "totalcapture, aist, 3dpw or 3dpw-occ; the authors' files as their preprocess.py writes them, or "
+                 "robustcap's layout (docs/evaluation.md)");
+  app.add_option("--data", args->data,
+                 "With --dataset: directory holding test.pt (test_occ.pt for 3dpw-occ; not_aligned.txt for aist)")
       ->check(CLI::ExistingDirectory);
   app.add_option("--weights", args->weights, "With --dataset: method weights (.pt or .safetensors)")
       ->check(CLI::ExistingFile);

@@ -1,12 +1,17 @@
 #pragma once
-// The authors' evaluation protocol on their preprocessed test sets (spec §9.1-9.2), online pass only
-// (the offline SMPLify refinement of spec §8 is out of scope).
+// The authors' evaluation protocol on their preprocessed test sets (spec §9.1-9.2, their
+// evaluate.py), online pass only (the offline SMPLify refinement of spec §8 is out of scope): what
+// each dataset does differently (first frame, flat floor, gravity, translation error, exclusions) and
+// the run over a test set.
 //
-// The test file `DIR/test.pt` (torch.save) is a dict of lists, one entry per (sequence, view), read
-// with io::read_torch_file; its layout is documented in docs/evaluation.md (which names are
-// assumptions). Per entry: reset the estimator, gravity R_CW (0,-1,0) (per frame for 3DPW), the
-// dataset's first-frame handling, flat floor off for 3DPW, the dataset's exclusions.
+// The test files are read by eval/test_set.h: the authors' own files as their preprocess.py writes
+// them, or robustcap's flattened layout; docs/evaluation.md describes both and the reasons for every
+// rule below. Per (sequence, view): reset the estimator, gravity R_CW (0,-1,0) (per frame for 3DPW),
+// the dataset's first-frame rule, flat floor off for 3DPW, then the metrics of eval/metrics.h.
+#include <array>
+#include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -21,46 +26,65 @@ std::string_view to_string(Dataset dataset) noexcept;  // "totalcapture", "aist"
 // Throws robustcap::Error(kUsage) for another name.
 Dataset parse_dataset_name(std::string_view name);
 
-// TotalCapture sequences dropped by the authors ("video-motion not aligned", spec §6.5).
-inline constexpr std::array<int, 3> kTotalCaptureExcludedSequences = {2, 12, 42};
-// Image size the MediaPipe-normalised keypoints (`joint2d_mp`) are scaled by (spec §9.1).
+// How the first frame of every (sequence, view) reaches the estimator (spec §5.3).
+enum class FirstFrameRule : std::uint8_t {
+  // first_frame = true and no known root: the visual branch runs whatever the confidence and the root
+  // comes from rnn6 (evaluate_tc_ours).
+  kFirstFrame,
+  // first_tran = the true root of frame 0, first_frame left false (evaluate_aist_ours,
+  // evaluate_pw3d_ours): the root is known, the networks see frame 0 like any other frame.
+  kFirstTran,
+};
+std::string_view to_string(FirstFrameRule rule) noexcept;  // "first_frame", "first_tran"
+
+// What the protocol does differently per dataset (the table of docs/evaluation.md).
+struct DatasetProtocol {
+  FirstFrameRule first_frame_rule = FirstFrameRule::kFirstTran;
+  bool use_flat_floor = true;        // false for 3DPW (`net.use_flat_floor = False`)
+  bool gravity_per_frame = false;    // 3DPW: the camera moves, g = R_CW(t) (0,-1,0) on every frame
+  bool evaluate_translation = true;  // false for 3DPW (moving camera)
+  // The translation error the authors print: AIST++ as is, TotalCapture after aligning the last frame.
+  TranslationAlignment translation_alignment = TranslationAlignment::kNone;
+  // The authors' `joint2d_mp` holds MediaPipe's normalised (x, y) (times 1920 x 1080 to pixels):
+  // AIST++ and TotalCapture; 3DPW's holds pixels.
+  bool normalised_keypoints = true;
+};
+DatasetProtocol protocol_of(Dataset dataset) noexcept;
+
+// Image size the MediaPipe-normalised keypoints are scaled by (spec §9.1; both datasets' videos).
 inline constexpr float kNormalisedImageWidth = 1920.0f;
 inline constexpr float kNormalisedImageHeight = 1080.0f;
 
-// One (sequence, view) of a test set, converted to the estimator's inputs and the truth.
-struct TestEntry {
-  std::string name;
-  int sequence_index = 0;  // TotalCapture exclusions are by sequence index
-  int frames = 0;
-  std::vector<Mat3f> pose;      // frames x 24 true local rotations, joint 0 in the camera frame
-  std::vector<Vec3f> tran;      // frames true root positions, camera frame
-  std::vector<Vec3f> acc;       // frames x 6, camera frame, m/s^2
-  std::vector<Mat3f> ori;       // frames x 6, camera_R_bone
-  std::vector<float> kp2d;      // frames x 33 x 3: (x, y) on the z = 1 plane (K^-1 applied), confidence
-  std::vector<Vec3f> gravity;   // 1 (per sequence) or frames (per frame) unit gravity, camera frame
-  bool excluded = false;        // by the dataset's exclusion list
-};
+// TotalCapture: the 45 sorted sequences of the authors' preprocessing, of which 2, 12 and 42 are
+// dropped ("video-motion not aligned", spec §6.5). Their preprocess.py drops them before saving, so
+// their test.pt holds 42 entries and the entry at position p is not sequence p.
+inline constexpr int kTotalCaptureSequences = 45;
+inline constexpr std::array<int, 3> kTotalCaptureExcludedSequences = {2, 12, 42};
+bool is_totalcapture_excluded(int sequence_index) noexcept;
+// The sequence index of the entry at `position` in a TotalCapture file of `count` sequences that
+// carries no index of its own: with all 45, the position; with the 42 their preprocess.py keeps, the
+// position-th index that is not excluded. nullopt for any other count (the index cannot be known).
+std::optional<int> totalcapture_sequence_index(int position, int count) noexcept;
 
-// Reads `test.pt` of the layout in docs/evaluation.md. `not_aligned` lists AIST++ entry names to
-// exclude. Throws robustcap::Error naming the file, key and entry ("test.pt: pose[3] is [10,24],
-// expected [T,24,3] or [T,24,3,3]").
-std::vector<TestEntry> read_test_set(const std::filesystem::path& test_pt, Dataset dataset,
-                                     const std::vector<std::string>& not_aligned = {});
+// The test file of DIR: test.pt, except for 3dpw-occ, whose preprocess.py writes test_occ.pt (used
+// when present, else test.pt).
+std::filesystem::path test_set_path(const std::filesystem::path& data_dir, Dataset dataset);
 
 struct DatasetOptions {
   Dataset dataset = Dataset::kAist;  // which protocol (first frame, floor, gravity, exclusions)
-  int max_entries = 0;               // evaluate at most this many entries (0 = all), for quick checks
+  int max_entries = 0;               // evaluate at most this many (sequence, view) entries (0 = all)
   // Throws robustcap::Error(kValue) when max_entries < 0.
   void validate() const;
 };
 
 struct DatasetRun {
-  std::vector<SequenceReport> sequences;  // evaluated entries, in file order
+  std::vector<SequenceReport> sequences;  // evaluated (sequence, view) entries, in file order
   std::vector<std::string> notes;         // protocol notes for the table and report
-  int excluded = 0;                       // entries skipped by the exclusion lists
+  int excluded = 0;                       // entries skipped by the exclusion rules
 };
 
-// Runs the online estimator over every kept entry of DIR/test.pt and evaluates it with `model`.
+// Runs the online estimator over every kept (sequence, view) of the data set in `data_dir`
+// (test_set_path) and evaluates it with `model`. Throws robustcap::Error naming the file and entry.
 DatasetRun run_dataset_protocol(const std::filesystem::path& data_dir, const std::filesystem::path& weights,
                                 const MetricsModel& model, const DatasetOptions& options);
 
