@@ -25,7 +25,7 @@ int run_replay(const ReplayArgs& a) {
   const fusion::MethodWeights weights = fusion::MethodWeights::load(a.weights);
   const body::BodyModel body = a.body.empty() ? body::BodyModel::default_body() : body::BodyModel::load_smpl_npz(a.body);
   std::vector<float> pose, tran, subject;
-  const live::ReplayReport r = live::replay(rec, weights, body, [&](const live::PoseFrame& f) {
+  const live::ReplayReport r = live::replay(rec, weights, body, [&](const live::PoseFrame& f, const live::LiveEngine&) {
     for (const auto& R : f.local_rotations)
       for (int k = 0; k < 9; ++k) pose.push_back(R(k / 3, k % 3));
     for (int d = 0; d < 3; ++d) tran.push_back(f.p_camera_root[d]);

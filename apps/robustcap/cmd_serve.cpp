@@ -127,6 +127,11 @@ const CommandRegistration registration("serve", 60, [](CLI::App& app) -> RunFunc
       ->capture_default_str();
   app.add_option("--record", args->server.record_path,
                  "Record inputs and outputs to FILE (append-only, one write per record; `robustcap replay FILE`)");
+  app.add_option("--record-dir", args->server.record_dir,
+                 "Record takes into DIR, one file per take, started and stopped in the viewer's take panel (or POST "
+                 "/take); `robustcap take list DIR` lists them, `robustcap take export` turns one into a sensor file, "
+                 "a result, BVH and AMASS motion. Each take starts the subjects afresh")
+      ->excludes("--record");
   app.add_option("--max-subjects", args->max_subjects, "Subject ids 0..N-1, one estimator each on the shared weights")
       ->capture_default_str();
   app.add_option("--max-packet-bytes", args->server.max_packet_bytes, "Larger packets are dropped and counted")

@@ -181,6 +181,39 @@ io::NpzFile to_result_npz(const SequenceResult& result, const std::string& sourc
   return npz;
 }
 
+ConfidenceRegime confidence_regime(double c, const EstimatorOptions& o) noexcept {
+  return c >= o.conf_hi ? ConfidenceRegime::kHigh : c > o.conf_lo ? ConfidenceRegime::kLerp : ConfidenceRegime::kLow;
+}
+
+io::NpzFile to_sensor_npz(const SensorRecording& r) {
+  const std::int64_t T = r.frames;
+  const auto n = static_cast<std::size_t>(T);
+  if (r.imu_ori.size() != n * body::kNumImus * 9 || r.imu_acc.size() != n * body::kNumImus * 3 ||
+      r.kp2d.size() != n * body::kNumLandmarks * 3)
+    throw Error(ErrorKind::kShape, r.source + ": expected " + std::to_string(T) + " frames of imu_ori, imu_acc and kp2d, got " +
+                                       std::to_string(r.imu_ori.size()) + ", " + std::to_string(r.imu_acc.size()) + " and " +
+                                       std::to_string(r.kp2d.size()) + " values");
+  io::NpzFile npz(r.source);
+  npz.set("imu_ori", io::NpyArray::from_f32({T, body::kNumImus, 3, 3}, r.imu_ori));
+  npz.set("imu_acc", io::NpyArray::from_f32({T, body::kNumImus, 3}, r.imu_acc));
+  npz.set("kp2d", io::NpyArray::from_f32({T, body::kNumLandmarks, 3}, r.kp2d));
+  npz.set("fps", io::NpyArray::scalar_f64(r.fps));
+  npz.set("first_frame", io::NpyArray::scalar_bool(r.first_frame));
+  if (r.gravity) {
+    const float g[3] = {r.gravity->x(), r.gravity->y(), r.gravity->z()};
+    npz.set("gravity", io::NpyArray::from_f32({3}, g));
+  }
+  if (r.first_tran) {
+    const float f[3] = {r.first_tran->x(), r.first_tran->y(), r.first_tran->z()};
+    npz.set("first_tran", io::NpyArray::from_f32({3}, f));
+  }
+  return npz;
+}
+
+void write_sensor_file(const std::filesystem::path& path, const SensorRecording& recording) {
+  io::write_npz(path, to_sensor_npz(recording));
+}
+
 void write_result_file(const std::filesystem::path& path, const SequenceResult& result) {
   io::write_npz(path, to_result_npz(result, path.string()));
 }
@@ -228,9 +261,7 @@ SequenceResult read_result(const io::NpzFile& npz) {
     if (!std::isfinite(c) || !std::isfinite(k[0]) || !std::isfinite(k[1]))
       fail(ErrorKind::kValue, src + ": confidence or contact frame " + std::to_string(t) +
                                   ": expected finite values, got a NaN or inf");
-    r.regime.push_back(c >= defaults.conf_hi   ? ConfidenceRegime::kHigh
-                       : c > defaults.conf_lo ? ConfidenceRegime::kLerp
-                                              : ConfidenceRegime::kLow);
+    r.regime.push_back(confidence_regime(c, defaults));
   }
   return r;
 }

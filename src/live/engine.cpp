@@ -75,21 +75,27 @@ struct LiveEngine::Subject {
   std::array<Mat3f, body::kNumImus> scratch_R = math::identity_matrices<body::kNumImus>();
   std::array<Vec3f, body::kNumImus> scratch_acc = math::zero_vectors<body::kNumImus>();
   Mat3f camera_R_model = Mat3f::Identity();
+  std::optional<Mat3f> session_camera_R_model;
   std::uint64_t frames = 0;
   Subject(const fusion::MethodWeights& w, const body::BodyModel& b, const fusion::EstimatorOptions& o)
       : estimator(w, b, o) {
-    // No camera frame yet: confidence 0 (IMU-only), like the authors' "no detection" keypoints
-    // (spec §10.5), but on a fixed grid instead of random values so that a replay is bit-exact; the
-    // points must not coincide because a first frame runs the visual branch whatever the confidence.
+    clear_inputs();
+  }
+  // No camera frame yet: confidence 0 (IMU-only), like the authors' "no detection" keypoints
+  // (spec §10.5), but on a fixed grid instead of random values so that a replay is bit-exact; the
+  // points must not coincide because a first frame runs the visual branch whatever the confidence.
+  void clear_inputs() noexcept {
     for (int n = 0; n < body::kNumLandmarks; ++n)
       frame.kp2d[n] = {static_cast<float>(n % 6) / 5.0f - 0.5f, static_cast<float>(n / 6) / 5.0f - 0.5f, 0.0f};
     for (auto& R : frame.R_camera_bone) R = Mat3f::Identity();
+    for (auto& a : frame.acc_camera) a.setZero();
+    seen = {};
   }
 };
 
 LiveEngine::LiveEngine(const fusion::MethodWeights& weights, const body::BodyModel& body,
                        std::optional<Calibration> calibration, EngineOptions options)
-    : calibration_(std::move(calibration)), options_(std::move(options)) {
+    : weights_(&weights), body_(&body), calibration_(std::move(calibration)), options_(std::move(options)) {
   options_.validate();
   subjects_.reserve(options_.max_subjects);
   for (int s = 0; s < options_.max_subjects; ++s) {
@@ -110,6 +116,23 @@ std::uint64_t LiveEngine::frames(int subject) const noexcept {
   return subject >= 0 && subject < static_cast<int>(subjects_.size()) ? subjects_[subject]->frames : 0;
 }
 
+const fusion::SensorFrame& LiveEngine::sensor_frame(int subject) const noexcept { return subjects_[subject]->frame; }
+
+const std::optional<Mat3f>& LiveEngine::session_camera_R_model(int subject) const noexcept {
+  return subjects_[subject]->session_camera_R_model;
+}
+
+void LiveEngine::restart_subjects() {
+  for (auto& s : subjects_) {
+    // A new estimator, not reset(): reset keeps the live-mode counter and cache (as the original).
+    s->estimator = fusion::Estimator(*weights_, *body_, options_.estimator);
+    if (calibration_) s->estimator.set_gravity(calibration_->gravity_camera());
+    if (s->session_camera_R_model) s->estimator.set_gravity(*s->session_camera_R_model * Vec3f(0.0f, -1.0f, 0.0f));
+    s->clear_inputs();
+    s->frames = 0;
+  }
+}
+
 Vec3f LiveEngine::camera_gravity(int subject) const noexcept {
   return subject >= 0 && subject < static_cast<int>(subjects_.size()) ? subjects_[subject]->estimator.gravity()
                                                                       : Vec3f(0.0f, 1.0f, 0.0f);
@@ -127,6 +150,7 @@ Status LiveEngine::handle(const Packet& packet, PoseFrame& out, HandleResult& re
       return {};
     case PacketType::kSession:
       s.camera_R_model = packet.camera_R_model;
+      s.session_camera_R_model = packet.camera_R_model;
       s.estimator.set_gravity(packet.camera_R_model * Vec3f(0.0f, -1.0f, 0.0f));
       return {};
     case PacketType::kAuthorsFrame:
@@ -134,6 +158,7 @@ Status LiveEngine::handle(const Packet& packet, PoseFrame& out, HandleResult& re
       if (!authors_first_seen_) {
         authors_first_seen_ = true;
         s.camera_R_model = packet.camera_R_model;
+        s.session_camera_R_model = packet.camera_R_model;
         s.estimator.set_gravity(packet.camera_R_model * Vec3f(0.0f, -1.0f, 0.0f));
         return {};
       }

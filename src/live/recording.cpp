@@ -31,7 +31,9 @@ nlohmann::json recording_header_json(const RecordingHeader& h) {
           {"weights", h.weights},
           {"estimator", h.live_estimator ? "live" : "paper"},
           {"max_subjects", h.max_subjects},
-          {"calibration", h.calibration ? calibration_to_json(*h.calibration) : nlohmann::json(nullptr)}};
+          {"calibration", h.calibration ? calibration_to_json(*h.calibration) : nlohmann::json(nullptr)},
+          {"name", h.name},
+          {"started_utc", h.started_utc}};
 }
 
 RecordingWriter::RecordingWriter(const std::filesystem::path& path, const RecordingHeader& header,
@@ -94,6 +96,8 @@ Recording read_recording(const std::filesystem::path& path) {
   r.header.weights = h.value("weights", "");
   r.header.live_estimator = h.value("estimator", "live") == "live";
   r.header.max_subjects = h.value("max_subjects", 4);
+  r.header.name = h.value("name", "");
+  r.header.started_utc = h.value("started_utc", "");
   if (h.contains("calibration") && !h["calibration"].is_null())
     r.header.calibration = calibration_from_json(h["calibration"], src + ": header calibration");
   std::size_t pos = 12 + header_size;
@@ -124,7 +128,7 @@ Recording read_recording(const std::filesystem::path& path) {
 }
 
 ReplayReport replay(const Recording& recording, const fusion::MethodWeights& weights, const body::BodyModel& body,
-                    const std::function<void(const PoseFrame&)>& on_pose) {
+                    const std::function<void(const PoseFrame&, const LiveEngine&)>& on_pose) {
   EngineOptions options;
   options.max_subjects = recording.header.max_subjects;
   options.estimator = recording.header.live_estimator ? fusion::EstimatorOptions::live_values() : fusion::EstimatorOptions{};
@@ -153,7 +157,7 @@ ReplayReport replay(const Recording& recording, const fusion::MethodWeights& wei
         if (report.first_mismatch < 0) report.first_mismatch = static_cast<std::int64_t>(index);
       }
     }
-    if (on_pose) on_pose(pose);
+    if (on_pose) on_pose(pose, engine);
   }
   return report;
 }

@@ -11,10 +11,14 @@
 #include <civetweb.h>
 
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <ctime>
+#include <filesystem>
+#include <optional>
 #include <mutex>
 #include <set>
 #include <thread>
@@ -146,6 +150,8 @@ void ServerOptions::validate() const {
   vmc.validate();
   if (!(stats_log_interval_s >= 0) || !std::isfinite(stats_log_interval_s))
     throw Error(ErrorKind::kValue, "ServerOptions.stats_log_interval_s: expected >= 0");
+  if (!record_path.empty() && !record_dir.empty())
+    throw Error(ErrorKind::kValue, "--record and --record-dir: expected one of them, got both");
   if (!vmc_target.empty()) {
     const auto colon = vmc_target.rfind(':');
     if (colon == std::string::npos || colon == 0)
@@ -176,6 +182,14 @@ struct Server::Impl {
   std::unique_ptr<RecordingWriter> recording;
   bool unity_origin_set = false;
   Vec3f unity_origin = Vec3f::Zero();
+  struct Take {
+    std::string name;
+    std::filesystem::path file;
+    std::chrono::steady_clock::time_point started;
+    std::uint64_t poses_at_start = 0;
+  };
+  std::optional<Take> take;   // the take recording now (under process_mutex)
+  nlohmann::json last_take;   // the last finished one's state
   char last_error[200] = {};
   std::optional<CalibrationFlow> calibration_flow;  // under process_mutex
   std::string calibration_error;                    // a finished calibration that could not be saved
@@ -359,7 +373,7 @@ struct Server::Impl {
   static void send_json(mg_connection* c, int code, const nlohmann::json& j) {
     const std::string text = j.dump();
     mg_printf(c, "HTTP/1.1 %d %s\r\nContent-Type: application/json\r\nCache-Control: no-store\r\nContent-Length: %zu\r\n\r\n",
-              code, code == 200 ? "OK" : code == 409 ? "Conflict" : "Bad Request", text.size());
+              code, code == 200 ? "OK" : code == 409 ? "Conflict" : code == 500 ? "Internal Server Error" : "Bad Request", text.size());
     mg_write(c, text.data(), text.size());
   }
   static int on_calibration(mg_connection* c, void* self) {
@@ -396,7 +410,7 @@ struct Server::Impl {
   void start_calibration(std::optional<HoldPose> pose) {
     if (recording)
       throw Error(ErrorKind::kUsage, "calibration: refused while recording (the recording keeps the calibration it started "
-                                     "with); calibrate first, then start serve with --record");
+                                     "with); calibrate first, then record (--record, or a take)");
     CalibrationFlowOptions o = options.calibration_flow;
     if (pose) o.calibration.pose = *pose;
     std::lock_guard lock(process_mutex);
@@ -412,6 +426,133 @@ struct Server::Impl {
     j["installed"] = engine.calibration().has_value();
     if (!calibration_error.empty()) j["error"] = calibration_error;
     return j;
+  }
+
+  // ---- takes ----
+  RecordingHeader recording_header() const {
+    RecordingHeader h;
+    h.weights = options.weights_name;
+    h.live_estimator = engine.options().estimator.conf_lo == fusion::EstimatorOptions::live_values().conf_lo;
+    h.max_subjects = engine.options().max_subjects;
+    h.calibration = engine.calibration();
+    const std::time_t now = std::time(nullptr);
+    std::tm utc{};
+    gmtime_r(&now, &utc);
+    char stamp[32];
+    std::strftime(stamp, sizeof stamp, "%Y-%m-%dT%H:%M:%SZ", &utc);
+    h.started_utc = stamp;
+    return h;
+  }
+  static std::string take_file_name(const std::string& name) {
+    std::string out;
+    for (char ch : name) out += std::isalnum(static_cast<unsigned char>(ch)) || ch == '.' || ch == '_' || ch == '-' ? ch : '_';
+    if (out.empty() || out == "." || out == "..") {
+      const std::time_t now = std::time(nullptr);
+      std::tm local{};
+      localtime_r(&now, &local);
+      char stamp[32];
+      std::strftime(stamp, sizeof stamp, "take-%Y%m%d-%H%M%S", &local);
+      out = stamp;
+    }
+    return out;
+  }
+  nlohmann::json take_json_locked() const {
+    nlohmann::json j = {{"enabled", !options.record_dir.empty()}, {"recording", take.has_value()}};
+    if (take) {
+      j["name"] = take->name;
+      j["file"] = take->file.string();
+      j["duration_s"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - take->started).count();
+      j["poses"] = counters.poses.load() - take->poses_at_start;
+    }
+    if (!last_take.is_null()) j["last"] = last_take;
+    return j;
+  }
+  std::string start_take(const std::string& requested) {
+    if (options.record_dir.empty())
+      throw Error(ErrorKind::kUsage, "take: serve was started without --record-dir, so there is nowhere to record takes");
+    std::lock_guard lock(process_mutex);
+    if (take) throw Error(ErrorKind::kUsage, "take: '" + take->name + "' is recording; stop it first");
+    if (recording) throw Error(ErrorKind::kUsage, "take: refused while serve --record records the whole session");
+    if (calibration_flow && (calibration_flow->phase() == FlowPhase::kCountdown || calibration_flow->phase() == FlowPhase::kHolding))
+      throw Error(ErrorKind::kUsage, "take: refused while a calibration runs (it would replace the engine mid-take)");
+    const std::string base = take_file_name(requested);
+    std::filesystem::create_directories(options.record_dir);
+    std::string name = base;
+    std::filesystem::path file = std::filesystem::path(options.record_dir) / (name + ".rec");
+    for (int k = 2; std::filesystem::exists(file); ++k) {
+      name = base + "-" + std::to_string(k);
+      file = std::filesystem::path(options.record_dir) / (name + ".rec");
+    }
+    RecordingHeader h = recording_header();
+    h.name = name;
+    recording = std::make_unique<RecordingWriter>(file, h, options.max_packet_bytes);
+    // The take stands alone: every subject starts afresh, and the session packets in effect come first.
+    engine.restart_subjects();
+    std::array<std::uint8_t, 256> bytes;
+    for (int k = 0; k < engine.options().max_subjects; ++k)
+      if (const auto& R = engine.session_camera_R_model(k)) {
+        Packet p;
+        p.type = PacketType::kSession;
+        p.subject = static_cast<std::uint16_t>(k);
+        p.camera_R_model = *R;
+        const std::size_t n = encode_session_binary(p, bytes);
+        if (n) recording->write_input(std::span<const std::uint8_t>(bytes.data(), n));
+      }
+    take = Take{name, file, std::chrono::steady_clock::now(), counters.poses.load()};
+    if (!options.quiet) std::fprintf(stderr, "serve: take '%s' recording to %s\n", name.c_str(), file.string().c_str());
+    return file.string();
+  }
+  nlohmann::json stop_take() {
+    std::lock_guard lock(process_mutex);
+    if (!take) throw Error(ErrorKind::kUsage, "take: none is recording");
+    nlohmann::json j = take_json_locked();
+    j.erase("last");
+    j.erase("enabled");
+    j["recording"] = false;
+    j["write_errors"] = recording->write_errors();
+    recording.reset();
+    take.reset();
+    last_take = j;
+    if (!options.quiet)
+      std::fprintf(stderr, "serve: take '%s' stopped: %s poses in %.1f s\n", j["name"].get<std::string>().c_str(),
+                   j["poses"].dump().c_str(), j["duration_s"].get<double>());
+    return j;
+  }
+  nlohmann::json take_state() {
+    std::lock_guard lock(process_mutex);
+    return take_json_locked();
+  }
+  static int on_take(mg_connection* c, void* self) {
+    Impl* s = static_cast<Impl*>(self);
+    const mg_request_info* info = mg_get_request_info(c);
+    const std::string method = info->request_method ? info->request_method : "";
+    if (method == "POST") {
+      std::string body(std::min<long long>(std::max<long long>(info->content_length, 0), 4096), '\0');
+      if (!body.empty()) body.resize(static_cast<std::size_t>(std::max(0, mg_read(c, body.data(), body.size()))));
+      const nlohmann::json request = nlohmann::json::parse(body, nullptr, false);
+      const std::string action = request.is_object() && request.contains("action") && request["action"].is_string()
+                                     ? request["action"].get<std::string>()
+                                     : "";
+      const bool named = request.is_object() && request.contains("name");
+      if ((action != "start" && action != "stop") || (named && !request["name"].is_string())) {
+        send_json(c, 400, {{"error", "POST /take: expected {\"action\": \"start\", \"name\": \"...\"} or {\"action\": "
+                                     "\"stop\"}, got " + body}});
+        return 400;
+      }
+      try {
+        if (action == "start") s->start_take(named ? request["name"].get<std::string>() : "");
+        else s->stop_take();
+      } catch (const Error& e) {
+        const int code = e.kind() == ErrorKind::kUsage ? 409 : 500;
+        send_json(c, code, {{"error", e.what()}});
+        return code;
+      }
+    } else if (method != "GET") {
+      send_json(c, 400, {{"error", "/take: expected GET or POST, got " + method}});
+      return 400;
+    }
+    send_json(c, 200, s->take_state());
+    return 200;
   }
 
   static int on_asset(mg_connection* c, void* self) {
@@ -478,14 +619,8 @@ Server::~Server() { stop(); }
 void Server::start() {
   Impl& s = *impl_;
   const ServerOptions& o = s.options;
-  if (!o.record_path.empty()) {
-    RecordingHeader h;
-    h.weights = o.weights_name;
-    h.live_estimator = s.engine.options().estimator.conf_lo == fusion::EstimatorOptions::live_values().conf_lo;
-    h.max_subjects = s.engine.options().max_subjects;
-    h.calibration = s.engine.calibration();
-    s.recording = std::make_unique<RecordingWriter>(o.record_path, h, o.max_packet_bytes);
-  }
+  if (!o.record_path.empty()) s.recording = std::make_unique<RecordingWriter>(o.record_path, s.recording_header(), o.max_packet_bytes);
+  if (!o.record_dir.empty()) std::filesystem::create_directories(o.record_dir);
   if (o.udp_port >= 0) {
     s.udp_fd = bind_socket(SOCK_DGRAM, o.bind_address, o.udp_port, "--udp-port");
     ::setsockopt(s.udp_fd, SOL_SOCKET, SO_RCVBUF, &o.udp_receive_buffer_bytes, sizeof o.udp_receive_buffer_bytes);
@@ -526,6 +661,7 @@ void Server::start() {
     s.http_bound = port;
     mg_set_request_handler(s.http, "/stats", &Impl::on_stats, &s);
     mg_set_request_handler(s.http, "/calibration", &Impl::on_calibration, &s);
+    mg_set_request_handler(s.http, "/take", &Impl::on_take, &s);
     mg_set_request_handler(s.http, "/", &Impl::on_asset, &s);
     mg_set_websocket_handler(s.http, "/ws/viewer", &Impl::ws_connect, &Impl::viewer_ready, &Impl::viewer_data,
                              &Impl::viewer_close, &s);
@@ -555,6 +691,10 @@ void Server::stop() noexcept {
   for (int c : s.unity_clients) ::close(c);
   s.unity_clients.clear();
 }
+
+std::string Server::start_take(const std::string& name) { return impl_->start_take(name); }
+nlohmann::json Server::stop_take() { return impl_->stop_take(); }
+nlohmann::json Server::take_state() { return impl_->take_state(); }
 
 int Server::udp_port() const noexcept { return impl_->udp_bound; }
 int Server::http_port() const noexcept { return impl_->http_bound; }

@@ -1,7 +1,7 @@
 #pragma once
-// Loopback clients for the CLI tests of `robustcap serve`: a WebSocket client (RFC 6455, receive
-// side only) for its HTTP port, and a UDP sink on a free port for what it sends (VMC). Every wait
-// is bounded.
+// Loopback clients for the CLI tests of `robustcap serve`: one HTTP request, a WebSocket client
+// (RFC 6455, receive side only) for its HTTP port, and a UDP sink on a free port for what it sends
+// (VMC). Every wait is bounded.
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <poll.h>
@@ -9,10 +9,47 @@
 #include <unistd.h>
 
 #include <cstdint>
+#include <cstdlib>
 #include <string>
 #include <vector>
 
 namespace robustcap::testing {
+
+struct HttpResponse {
+  int status = 0;      // 0: no response
+  std::string body;
+};
+// One HTTP/1.1 request to 127.0.0.1:port (Connection: close), the whole response read (5 s at most).
+inline HttpResponse http_request(int port, const std::string& method, const std::string& path,
+                                 const std::string& body = "") {
+  HttpResponse r;
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_port = htons(static_cast<std::uint16_t>(port));
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) {
+    ::close(fd);
+    return r;
+  }
+  const std::string req = method + " " + path + " HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\nContent-Length: " +
+                          std::to_string(body.size()) + "\r\n\r\n" + body;
+  ::send(fd, req.data(), req.size(), 0);
+  std::string text;
+  char buf[4096];
+  for (;;) {
+    pollfd pf{fd, POLLIN, 0};
+    if (::poll(&pf, 1, 5000) <= 0) break;
+    const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
+    if (n <= 0) break;
+    text.append(buf, static_cast<std::size_t>(n));
+  }
+  ::close(fd);
+  if (text.rfind("HTTP/1.1 ", 0) == 0) r.status = std::atoi(text.c_str() + 9);
+  const auto head_end = text.find("\r\n\r\n");
+  if (head_end != std::string::npos) r.body = text.substr(head_end + 4);
+  return r;
+}
 
 class WsClient {
  public:

@@ -70,6 +70,14 @@ class ServeProcess {
     return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   }
 
+  // Kills the server at once (SIGKILL: no cleanup, as a crash or `kill -9`).
+  void kill_now() {
+    if (pid_ <= 0) return;
+    ::kill(pid_, SIGKILL);
+    ::waitpid(pid_, nullptr, 0);
+    pid_ = -1;
+  }
+
  private:
   pid_t pid_ = -1;
   std::filesystem::path err_;

@@ -164,7 +164,9 @@ TEST(OutputFrame, FrameZeroStartsAfreshAndUnstampedReadingsCountFramesAt60Hz) {
     f.t_ns = 0;
     frame.place(f, s.camera_gravity, placed);
     EXPECT_NEAR(placed.time_s, (t - 100) / 60.0, 1e-9);
-    if (t == 100) EXPECT_LT(std::hypot(placed.p_world_root.x(), placed.p_world_root.z()), 1e-5f);
+    if (t == 100) {
+      EXPECT_LT(std::hypot(placed.p_world_root.x(), placed.p_world_root.z()), 1e-5f);
+    }
   }
 }
 

@@ -41,6 +41,12 @@ struct SensorRecording {
 SensorRecording read_sensor_recording(const io::NpzFile& npz);
 SensorRecording read_sensor_recording(const std::filesystem::path& path);
 
+// The sensor file of a recording: imu_ori, imu_acc, kp2d (float32), fps, first_frame, and gravity
+// and first_tran when known; what read_sensor_recording reads back bit for bit. Throws
+// robustcap::Error(kShape) when the arrays do not hold `frames` frames, (kIo) when it cannot write.
+io::NpzFile to_sensor_npz(const SensorRecording& recording);
+void write_sensor_file(const std::filesystem::path& path, const SensorRecording& recording);
+
 // Every keypoint confidence set to 0: the IMU-only path the paper compares against.
 void disable_vision(SensorRecording& recording) noexcept;
 
@@ -51,6 +57,8 @@ enum class ConfidenceRegime : std::uint8_t {
   kHigh,  // c >= conf_hi: vision joints
 };
 inline constexpr int kNumConfidenceRegimes = 3;
+// The regime a mean landmark confidence falls in with the options' thresholds (default: the paper's).
+ConfidenceRegime confidence_regime(double confidence, const EstimatorOptions& options = {}) noexcept;
 
 // The estimator's output over a sequence: the result-file arrays plus the regime of every frame.
 struct SequenceResult {

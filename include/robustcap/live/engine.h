@@ -76,12 +76,25 @@ class LiveEngine {
   const std::optional<Calibration>& calibration() const noexcept { return calibration_; }
   // Frames produced for a subject so far.
   std::uint64_t frames(int subject) const noexcept;
+  // What a subject's last estimator step ran on (the camera-frame IMUs, absent ones held, and the
+  // keypoints held since the last camera frame): a take's sensor file (take.h) is these frames.
+  // Valid for 0..max_subjects-1.
+  const fusion::SensorFrame& sensor_frame(int subject) const noexcept;
+  // The camera_R_model of the last session packet (or the authors' first datagram) of a subject,
+  // none before one arrived: what a take that starts mid-session writes first so it replays alone.
+  const std::optional<Mat3f>& session_camera_R_model(int subject) const noexcept;
+  // Starts every subject afresh as a new engine would (a new estimator, frame counter 0, no IMU seen,
+  // no keypoints), keeping the calibration and what session packets set. A take starts with it, so
+  // that its recording replays and exports exactly. Allocates (the estimators), once per take.
+  void restart_subjects();
   // A subject's gravity (unit "down", camera frame: the calibration's or the last session packet's),
   // what the live output frame (output_frame.h) aligns poses with. (0, 1, 0) outside 0..max_subjects-1.
   Vec3f camera_gravity(int subject) const noexcept;
 
  private:
   struct Subject;  // holds its estimator, which holds the weights and the body
+  const fusion::MethodWeights* weights_;
+  const body::BodyModel* body_;
   std::optional<Calibration> calibration_;
   EngineOptions options_;
   std::vector<std::unique_ptr<Subject>> subjects_;

@@ -6,7 +6,7 @@
 //
 // Layout (little-endian): "RCAPREC1", u32 header length, the header JSON ({"format":
 // "robustcap-recording", "version": 1, "weights": name, "estimator": "live"|"paper",
-// "max_subjects": n, "calibration": {...}|null}); then records: u32 n (bytes after this field),
+// "max_subjects": n, "calibration": {...}|null, "name": take name, "started_utc": ISO 8601}); then records: u32 n (bytes after this field),
 // u8 kind (1 = input packet, 2 = output pose), n - 1 payload bytes (the packet as received, or a
 // serialized PoseFrame, engine.h).
 #include <cstdint>
@@ -31,6 +31,8 @@ struct RecordingHeader {
   bool live_estimator = true;   // EstimatorOptions::live_values() or the paper's defaults
   int max_subjects = 4;
   std::optional<Calibration> calibration;
+  std::string name;             // the take's name (serve --record-dir); empty for serve --record
+  std::string started_utc;      // when the recording started, ISO 8601 UTC ("2026-12-16T21:09:44Z")
 };
 nlohmann::json recording_header_json(const RecordingHeader& header);
 
@@ -74,8 +76,9 @@ struct ReplayReport {
   std::int64_t first_mismatch = -1;   // output index of the first difference, -1 if none
   bool bit_exact() const noexcept { return mismatches == 0 && recorded_outputs == replayed_outputs; }
 };
-// Feeds the recording's inputs through a fresh engine; `on_pose` (optional) sees each replayed pose.
+// Feeds the recording's inputs through a fresh engine; `on_pose` (optional) sees each replayed pose
+// with the engine that produced it (LiveEngine::sensor_frame says what the step ran on).
 ReplayReport replay(const Recording& recording, const fusion::MethodWeights& weights, const body::BodyModel& body,
-                    const std::function<void(const PoseFrame&)>& on_pose = {});
+                    const std::function<void(const PoseFrame&, const LiveEngine&)>& on_pose = {});
 
 }  // namespace robustcap::live

@@ -15,7 +15,15 @@
 // engine's (every subject restarts) and is written to calibration_output if set. Refused (409)
 // while recording: a recording's header carries the one calibration its replay uses.
 //
-// HTTP: /stats (JSON counters), /calibration, /ws/viewer (WebSocket: one JSON message per pose), /ws/capture
+// Takes (record_dir): POST /take {"action":"start","name":"jump-3"} starts one (file
+// record_dir/NAME.rec, a suffix -2, -3 ... when taken; the name is made of letters, digits, '.', '_'
+// and '-', other characters become '_'; no name: take-YYYYMMDD-HHMMSS), POST /take {"action":"stop"}
+// ends it, GET /take returns {"enabled","recording","name","file","duration_s","poses","last":{...}}.
+// A take starts every subject afresh (LiveEngine::restart_subjects) and records the session packets
+// in effect first, so that it replays, and exports (take.h), on its own. Refused (409) while a
+// calibration runs; a calibration is refused while a take records.
+//
+// HTTP: /stats (JSON counters), /calibration, /take, /ws/viewer (WebSocket: one JSON message per pose), /ws/capture
 // (WebSocket: sensor packets in, any encoding of packets.h), / and /capture (the browser pages).
 #include <atomic>
 #include <cstdint>
@@ -39,7 +47,10 @@ struct ServerOptions {
   int http_port = 8080;          // pages, /stats and WebSockets; 0 = any free port, -1 = off
   std::string vmc_target;        // "host:port" of a VMC receiver (default port 39539); empty = off
   int unity_port = 8888;         // TCP for the authors' Unity scene; 0 = any free port, -1 = off
-  std::string record_path;       // recording file (recording.h); empty = off
+  std::string record_path;       // one recording of the whole session (recording.h); empty = off
+  // Takes: a folder that gets one recording per take, started and stopped with POST /take (the
+  // viewer's take panel) or start_take/stop_take; empty = off. Not with record_path.
+  std::string record_dir;
   std::string weights_name;      // written into the recording's header
   std::size_t max_packet_bytes = 16384;  // larger datagrams and messages are dropped (counted)
   int udp_receive_buffer_bytes = 4000000;  // SO_RCVBUF, as the authors' server (spec §10.5)
@@ -99,6 +110,13 @@ class Server {
   // robustcap::Error(kUsage) while recording and (kValue) for invalid options.
   void start_calibration(std::optional<HoldPose> pose = std::nullopt);
   nlohmann::json calibration_state();
+
+  // Takes (record_dir). start_take returns the file it records to; throws robustcap::Error(kUsage)
+  // without record_dir, while a take records or a calibration runs, (kIo) when the file cannot be
+  // made. stop_take returns the finished take's state, or throws (kUsage) when none records.
+  std::string start_take(const std::string& name = "");
+  nlohmann::json stop_take();
+  nlohmann::json take_state();
 
   const ServerCounters& counters() const noexcept;
   nlohmann::json stats_json() const;
