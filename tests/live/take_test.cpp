@@ -1,0 +1,162 @@
+// A take started in the middle of a session stands alone: the server starts every subject afresh
+// and records the session packets in effect first, so read_take's replay of the file alone gives the
+// recorded poses bit for bit, and the estimator run over its sensor frames (what `run --live` does)
+// gives them again. A second subject that joined the take gets its own sequence; the summary counts
+// what the file holds without weights.
+#include "robustcap/live/take.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <random>
+#include <unistd.h>
+
+#include "robustcap/fusion/estimator.h"
+#include "robustcap/live/server.h"
+#include "robustcap/live/simulated_rig.h"
+#include "robustcap/synth/procedural_motion.h"
+
+namespace robustcap::live {
+namespace {
+
+const std::filesystem::path kWeights = std::filesystem::path(ROBUSTCAP_TEST_DATA_DIR) / "reference" / "w64" / "weights.pt";
+
+synth::SensorSequence walk(int frames, std::uint64_t seed) {
+  const body::BodyModel body = body::BodyModel::default_body();
+  synth::WalkOptions o;
+  o.frames = frames;
+  const motion::Motion m = synth::make_walking_motion(o);
+  std::mt19937_64 rng(seed);
+  synth::PosedSequence posed;
+  synth::pose_sequence(body, m, posed);
+  const synth::Camera cam = synth::random_camera(synth::RandomCameraOptions{}, posed.joints, posed.joints[0], rng);
+  synth::SensorSequence s;
+  synth::synthesize_sensors(body, m, cam, {}, nullptr, synth::SensorSynthesisOptions{}, rng, s);
+  return s;
+}
+
+struct Sender {
+  Server& server;
+  std::vector<std::uint8_t> buf = std::vector<std::uint8_t>(2048);
+  void session(const synth::SensorSequence& s, std::uint16_t subject) {
+    Packet p;
+    p.type = PacketType::kSession;
+    p.subject = subject;
+    p.camera_R_model = s.camera.camera_R_world;
+    ASSERT_TRUE(server.submit(std::span(buf.data(), encode_session_binary(p, buf)), Transport::kUdp).ok());
+  }
+  void frame(const synth::SensorSequence& s, int t, std::uint16_t subject) {
+    Packet p;
+    fill_frame_packet(s, t, p);
+    p.subject = subject;
+    p.t_ns = 1'000'000'000 + t * 16'666'667LL;
+    if (t % 2 == 0) {
+      p.type = PacketType::kKeypoints;
+      ASSERT_TRUE(server.submit(std::span(buf.data(), encode_keypoints_binary(p, buf)), Transport::kUdp).ok());
+    }
+    p.type = PacketType::kImu;
+    ASSERT_TRUE(server.submit(std::span(buf.data(), encode_imu_binary(p, buf)), Transport::kUdp).ok());
+  }
+};
+
+TEST(Take, ATakeStartedMidSessionReplaysAndRunsAlone) {
+  const fusion::MethodWeights weights = fusion::MethodWeights::load(kWeights);
+  const body::BodyModel body = body::BodyModel::default_body();
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("robustcap_take_test_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  const synth::SensorSequence a = walk(150, 3), b = walk(150, 8);
+
+  ServerOptions so;
+  so.udp_port = so.http_port = so.unity_port = -1;
+  so.record_dir = dir.string();
+  so.weights_name = "weights.pt";
+  so.quiet = true;
+  Server server(weights, body, std::nullopt, EngineOptions{}, so);
+  server.start();
+  Sender send{server};
+  send.session(a, 0);
+  send.session(b, 1);
+  for (int t = 0; t < 60; ++t) send.frame(a, t, 0);  // before the take: the estimator has state
+  const std::string file = server.start_take("mid session");
+  for (int t = 60; t < 150; ++t) {
+    send.frame(a, t, 0);
+    if (t >= 100) send.frame(b, t, 1);  // subject 1 streams only from frame 100
+  }
+  const nlohmann::json stopped = server.stop_take();
+  EXPECT_EQ(stopped["poses"], 90 + 50);
+  EXPECT_THROW(server.stop_take(), Error);
+  server.stop();
+
+  const Take take = read_take(read_recording(file), weights, body);
+  EXPECT_TRUE(take.replay.bit_exact());
+  ASSERT_EQ(take.subjects.size(), 2u);
+  EXPECT_EQ(take.header.name, "mid_session");
+  const fusion::EstimatorOptions live = fusion::EstimatorOptions::live_values();
+  for (const TakeSubject& s : take.subjects) {
+    SCOPED_TRACE("subject " + std::to_string(s.subject));
+    EXPECT_EQ(s.live.frames, s.subject == 0 ? 90 : 50);
+    ASSERT_EQ(s.sensors.frames, s.live.frames);
+    ASSERT_TRUE(s.sensors.gravity.has_value());
+    const synth::SensorSequence& seq = s.subject == 0 ? a : b;
+    EXPECT_LT((*s.sensors.gravity - seq.camera.camera_R_world * Vec3f(0, -1, 0)).norm(), 1e-6f);
+    // The frames the estimator ran on, through a fresh estimator: the live poses bit for bit.
+    fusion::EstimatorOptions o = live;
+    o.camera_gravity = *s.sensors.gravity;
+    fusion::Estimator estimator(weights, body, o);
+    fusion::SequenceResult again;
+    fusion::run_sequence(estimator, s.sensors, again);
+    ASSERT_EQ(again.frames, s.live.frames);
+    for (int t = 0; t < again.frames; ++t) {
+      ASSERT_EQ(again.p_camera_root[t], s.live.p_camera_root[t]) << "frame " << t;
+      for (int j = 0; j < body::kNumJoints; ++j)
+        ASSERT_EQ(again.pose[t * body::kNumJoints + j], s.live.pose[t * body::kNumJoints + j]) << "frame " << t;
+    }
+    // The timestamps are the readings' (subject 0's take starts at its frame 60).
+    EXPECT_EQ(s.t_ns.front(), 1'000'000'000 + (s.subject == 0 ? 60 : 100) * 16'666'667LL);
+  }
+  const TakeSummary summary = summarize_take(file);
+  EXPECT_EQ(summary.name, "mid_session");
+  EXPECT_EQ(summary.subjects, (std::vector<int>{0, 1}));
+  EXPECT_EQ(summary.poses, 140u);
+  EXPECT_DOUBLE_EQ(summary.duration_s, 1.5);
+  EXPECT_EQ(summary.imu_packets, 140u);
+  EXPECT_EQ(summary.session_packets, 2u);  // written at the take's start
+  EXPECT_TRUE(summary.vision);
+  EXPECT_TRUE(summary.camera_frame_imus);
+  EXPECT_FALSE(summary.inertial);
+  // A cut from 0.5 s: frames 30.. of subject 0, a new sequence for `run`.
+  const TakeSubject cut = cut_take(take.subjects[0], 30, 1000);
+  EXPECT_EQ(cut.live.frames, 60);
+  EXPECT_EQ(cut.live.pose[0], take.subjects[0].live.pose[30 * body::kNumJoints]);
+  EXPECT_TRUE(cut.sensors.first_frame);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Take, TakesNeedARecordDirAndOneAtATime) {
+  const fusion::MethodWeights weights = fusion::MethodWeights::load(kWeights);
+  const body::BodyModel body = body::BodyModel::default_body();
+  ServerOptions so;
+  so.udp_port = so.http_port = so.unity_port = -1;
+  so.quiet = true;
+  {
+    Server server(weights, body, std::nullopt, EngineOptions{}, so);
+    EXPECT_THROW(server.start_take("x"), Error);
+  }
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("robustcap_take_test2_" + std::to_string(::getpid()));
+  so.record_dir = dir.string();
+  Server server(weights, body, std::nullopt, EngineOptions{}, so);
+  const std::string first = server.start_take("../../etc/x y");
+  EXPECT_EQ(std::filesystem::path(first).parent_path(), dir) << "the name cannot leave the folder";
+  EXPECT_EQ(std::filesystem::path(first).filename(), ".._.._etc_x_y.rec");
+  EXPECT_THROW(server.start_take("again"), Error);
+  EXPECT_THROW(server.start_calibration(), Error) << "no calibration while a take records";
+  server.stop_take();
+  so.record_path = (dir / "all.rec").string();
+  EXPECT_THROW(so.validate(), Error) << "--record and --record-dir";
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace robustcap::live
