@@ -290,7 +290,8 @@ void read_authors_multiview(Impl& s, const Lists& lists, const std::vector<std::
     if (V <= 0 || !shape_is(K.shape, {V, 3, 3})) lists.bad_shape(item("cam_K", i), K.shape, "[V,3,3] with V > 0 views");
     const io::TorchTensor& Tcw = lists.tensor(*s.cam_t, "cam_T", i);
     if (!shape_is(Tcw.shape, {V, 4, 4}) && !shape_is(Tcw.shape, {V, 3, 4}))
-      lists.bad_shape(item("cam_T", i), Tcw.shape, "[" + std::to_string(V) + ",4,4] (one world-to-camera T_CW per view of cam_K)");
+      lists.bad_shape(item("cam_T", i), Tcw.shape,
+                      "[" + std::to_string(V) + ",4,4] (one world-to-camera T_CW per view of cam_K)");
     const auto k_values = finite_values(K, lists.source() + ": " + item("cam_K", i));
     const auto t_values = finite_values(Tcw, lists.source() + ": " + item("cam_T", i));
     const std::size_t t_stride = static_cast<std::size_t>(Tcw.shape[1]) * 4;
@@ -342,7 +343,8 @@ void read_authors_multiview(Impl& s, const Lists& lists, const std::vector<std::
         const io::PyObjectPtr& o = (*per_view)[ju];
         if (o && !o->is_none()) {
           const io::TorchTensor* t = o->as_tensor();
-          if (!t) throw Error(ErrorKind::kFormat, lists.source() + ": " + item("joint2d_mp", i, ju) + " is not a tensor or None");
+          if (!t)
+            throw Error(ErrorKind::kFormat, lists.source() + ": " + item("joint2d_mp", i, ju) + " is not a tensor or None");
           if (!valid_keypoint_shape(t->shape, T))
             lists.bad_shape(item("joint2d_mp", i, ju), t->shape, "[" + std::to_string(T) + ",33,4] (frames of pose)");
           finite_values(*t, lists.source() + ": " + item("joint2d_mp", i, ju));
@@ -395,7 +397,8 @@ void read_authors_3dpw(Impl& s, const Lists& lists) {
     const auto t_values = finite_values(Tcw, lists.source() + ": " + item("cam_T", i));
     const std::size_t stride = static_cast<std::size_t>(Tcw.shape[1]) * 4;
     for (std::int64_t t = 0; t < T; ++t)
-      gravity_at(t_values, static_cast<std::size_t>(t) * stride, lists.source() + ": " + item("cam_T", i, static_cast<std::size_t>(t)));
+      gravity_at(t_values, static_cast<std::size_t>(t) * stride,
+                 lists.source() + ": " + item("cam_T", i, static_cast<std::size_t>(t)));
     TestEntryInfo info;
     info.sequence_name = name;
     info.sequence = static_cast<int>(i);
@@ -408,7 +411,8 @@ void read_authors_3dpw(Impl& s, const Lists& lists) {
     } else {
       const io::TorchTensor& k2 = lists.tensor(*s.kp, "joint2d_mp", i);
       if (!valid_keypoint_shape(k2.shape, T))
-        lists.bad_shape(item("joint2d_mp", i), k2.shape, "[" + std::to_string(T) + ",33,3] (pixels, confidence; frames of posec)");
+        lists.bad_shape(item("joint2d_mp", i), k2.shape,
+                        "[" + std::to_string(T) + ",33,3] (pixels, confidence; frames of posec)");
       finite_values(k2, lists.source() + ": " + item("joint2d_mp", i));
     }
     s.entries.push_back(std::move(info));
@@ -475,7 +479,8 @@ void read_robustcap(Impl& s, const Lists& lists, const std::vector<std::string>&
     info.frames = static_cast<int>(T);
     if (totalcapture && is_totalcapture_excluded(info.sequence_index)) {
       info.excluded_by = "TotalCapture sequence " + std::to_string(info.sequence_index) + " (video and motion not aligned)";
-    } else if (s.dataset == Dataset::kAist && std::find(not_aligned.begin(), not_aligned.end(), info.name) != not_aligned.end()) {
+    } else if (s.dataset == Dataset::kAist &&
+               std::find(not_aligned.begin(), not_aligned.end(), info.name) != not_aligned.end()) {
       info.excluded_by = "not_aligned.txt";
     }
     s.entries.push_back(std::move(info));
@@ -490,7 +495,8 @@ std::pair<const io::TorchTensor*, std::size_t> TestSet::Impl::view_keypoints(std
   if (!kp_object || kp_object->is_none()) return {nullptr, 0};
   if (const io::TorchTensor* t = kp_object->as_tensor()) {
     if (view < 0 || t->shape.size() == 3) return {t, 0};
-    return {t, static_cast<std::size_t>(view) * static_cast<std::size_t>(frames) * 33 * static_cast<std::size_t>(t->shape[3])};
+    const auto channels = static_cast<std::size_t>(t->shape[3]);
+    return {t, static_cast<std::size_t>(view) * static_cast<std::size_t>(frames) * 33 * channels};
   }
   const io::PyList* views = kp_object->as_list();
   if (!views && kp_object->as_tuple()) views = &kp_object->as_tuple()->items;
@@ -574,7 +580,8 @@ TestSet read_test_set(const fs::path& test_pt, Dataset dataset, const std::vecto
   impl->dataset = dataset;
   impl->protocol = protocol_of(dataset);
   const io::PyDict* dict = impl->root ? impl->root->as_dict() : nullptr;
-  if (!dict) throw Error(ErrorKind::kFormat, impl->source + ": expected a dict of lists (docs/evaluation.md), got another object");
+  if (!dict)
+    throw Error(ErrorKind::kFormat, impl->source + ": expected a dict of lists (docs/evaluation.md), got another object");
   const Lists lists(impl->source, *dict);
   const bool is_3dpw = dataset == Dataset::k3dpw || dataset == Dataset::k3dpwOcc;
 

@@ -69,7 +69,7 @@ class TestSet {
   // Entry k (k < entries().size(), asserted), converted.
   TestEntry load(std::size_t k) const;
 
-  struct Impl;
+  struct Impl;  // defined in src/eval/test_set.cpp
 
  private:
   friend TestSet read_test_set(const std::filesystem::path&, Dataset, const std::vector<std::string>&);
