@@ -16,6 +16,7 @@
 #include <functional>
 #include <sstream>
 #include <string>
+#include <vector>
 
 namespace robustcap::testing {
 
@@ -113,6 +114,26 @@ inline constexpr const char* kNeedsBrowser = "needs node, /usr/bin/chromium and 
 // The path of the check tests/web/NAME.
 inline std::filesystem::path web_check(const std::string& name) {
   return std::filesystem::path(ROBUSTCAP_SOURCE_DIR) / "tests" / "web" / name;
+}
+
+// A BVH clip played forwards, backwards, forwards ... `copies` times, written as one longer BVH to
+// `out` (a longer live stream from the short committed clip); returns `out`.
+inline std::filesystem::path repeated_bvh(const std::filesystem::path& clip, const std::filesystem::path& out, int copies) {
+  std::ifstream in(clip);
+  std::vector<std::string> lines;
+  for (std::string l; std::getline(in, l);) lines.push_back(l);
+  std::size_t frames_line = 0;
+  while (frames_line < lines.size() && lines[frames_line].rfind("Frames:", 0) != 0) ++frames_line;
+  const std::size_t first = frames_line + 2;  // after "Frame Time:"
+  std::vector<std::string> data;
+  for (std::size_t k = first; k < lines.size(); ++k)
+    if (!lines[k].empty()) data.push_back(lines[k]);
+  std::ofstream o(out);
+  for (std::size_t k = 0; k < frames_line; ++k) o << lines[k] << "\n";
+  o << "Frames: " << data.size() * static_cast<std::size_t>(copies) << "\n" << lines[frames_line + 1] << "\n";
+  for (int c = 0; c < copies; ++c)
+    for (std::size_t k = 0; k < data.size(); ++k) o << data[c % 2 ? data.size() - 1 - k : k] << "\n";
+  return out;
 }
 
 }  // namespace robustcap::testing

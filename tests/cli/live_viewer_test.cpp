@@ -1,6 +1,7 @@
 // The live viewer page in headless Chromium: `robustcap serve` on loopback (free ports), the page
 // opened from it, a CMU clip streamed by `robustcap simulate` in real time; tests/web/viewer_check.mjs
-// checks the page connects, receives poses, draws a moving body and shows the server's counters,
+// checks the page connects, receives poses, draws a moving body, shows the server's counters and
+// records a take from its take panel (serve --record-dir),
 // with no console errors and nothing fetched from elsewhere. Screenshots are kept under the build
 // dir (live-viewer/). Skipped when node, chromium or web/node_modules are missing.
 #include <gtest/gtest.h>
@@ -43,7 +44,7 @@ class LiveViewer : public ::testing::Test {
 TEST_F(LiveViewer, ConnectsReceivesPosesAndDrawsAMovingBody) {
   if (!have_browser()) GTEST_SKIP() << kNeedsBrowser;
   const std::string line = server_.start(dir_, {"--weights", kWeights.string(), "--udp-port", "0", "--http-port", "0",
-                                                "--unity-port", "-1", "-q"});
+                                                "--unity-port", "-1", "--record-dir", (dir_ / "takes").string(), "-q"});
   ASSERT_FALSE(line.empty()) << server_.errors();
   const int udp_port = port_after(line, "udp 127.0.0.1:");
   const int http_port = port_after(line, "http://127.0.0.1:");
@@ -56,21 +57,30 @@ TEST_F(LiveViewer, ConnectsReceivesPosesAndDrawsAMovingBody) {
   const std::string check = "node " + web_check("viewer_check.mjs").string() + " http://127.0.0.1:" +
                             std::to_string(http_port) + "/ " + shots.string() + " 2>&1";
   // Stream only once the page's WebSocket is open, so it sees the clip from its first frames; real
-  // time (60 Hz, 2 s), so the page has time to take both snapshots while the body walks.
-  bool streamed = false;
-  CliResult sim;
+  // time (60 Hz, 2 s), so the page has time to take both snapshots while the body walks; again once
+  // the page has started a take from its panel.
+  int streamed = 0;
+  CliResult sim, sim_take;
+  const std::string simulate = "simulate " + kClip.string() + " --to 127.0.0.1:" + std::to_string(udp_port) + " -q";
   const CliResult node = run_command(check, [&](const std::string& line) {
-    if (streamed || line.find("viewer connected") == std::string::npos) return;
-    streamed = true;
-    sim = run_cli("simulate " + kClip.string() + " --to 127.0.0.1:" + std::to_string(udp_port) + " -q");
+    if (streamed == 0 && line.find("viewer connected") != std::string::npos) {
+      streamed = 1;
+      sim = run_cli(simulate);
+    } else if (streamed == 1 && line.find("viewer take started") != std::string::npos) {
+      streamed = 2;
+      sim_take = run_cli(simulate);
+    }
   });
   EXPECT_EQ(sim.exit_code, 0) << sim.output;
+  EXPECT_EQ(streamed, 2) << "the page started no take";
+  EXPECT_EQ(sim_take.exit_code, 0) << sim_take.output;
   ASSERT_EQ(node.exit_code, 0) << node.output << server_.errors();
   EXPECT_NE(node.output.find("viewer ok"), std::string::npos) << node.output;
   for (const char* f : {"viewer_1.png", "viewer_2.png"}) {
     ASSERT_TRUE(fs::exists(shots / f)) << f;
     EXPECT_GT(fs::file_size(shots / f), 10000u) << f;
   }
+  EXPECT_TRUE(fs::exists(dir_ / "takes" / "viewer_take.rec")) << "the take the page recorded";
   std::printf("%s", node.output.c_str());
 }
 

@@ -175,28 +175,8 @@ TEST_F(TakeCli, ListShowsThreeTakesAndNamesTheFilesThatAreNot) {
   EXPECT_EQ(run_cli("take list " + (dir_ / "nowhere").string()).exit_code, 2);
 }
 
-// The clip played forwards, backwards, forwards ... `copies` times, as one longer BVH.
-fs::path longer_clip(const fs::path& dir, int copies) {
-  std::ifstream in(kClip);
-  std::vector<std::string> lines;
-  for (std::string l; std::getline(in, l);) lines.push_back(l);
-  std::size_t frames_line = 0;
-  while (frames_line < lines.size() && lines[frames_line].rfind("Frames:", 0) != 0) ++frames_line;
-  const std::size_t first = frames_line + 2;  // after "Frame Time:"
-  std::vector<std::string> data;
-  for (std::size_t k = first; k < lines.size(); ++k)
-    if (!lines[k].empty()) data.push_back(lines[k]);
-  const fs::path out = dir / "long.bvh";
-  std::ofstream o(out);
-  for (std::size_t k = 0; k < frames_line; ++k) o << lines[k] << "\n";
-  o << "Frames: " << data.size() * copies << "\n" << lines[frames_line + 1] << "\n";
-  for (int c = 0; c < copies; ++c)
-    for (std::size_t k = 0; k < data.size(); ++k) o << data[c % 2 ? data.size() - 1 - k : k] << "\n";
-  return out;
-}
-
 TEST_F(TakeCli, AServerKilledMidTakeExportsEveryFrameUpToTheLast100Ms) {
-  const fs::path clip = longer_clip(dir_, 4);  // 8 s
+  const fs::path clip = testing::repeated_bvh(kClip, dir_ / "long.bvh", 4);  // 8 s
   ASSERT_TRUE(start_server()) << server_.errors();
   const auto started = take(R"({"action":"start","name":"crash"})");
   const std::string file = started["file"].get<std::string>();

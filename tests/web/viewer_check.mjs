@@ -1,12 +1,14 @@
 // Opens the live viewer of a running `robustcap serve` in headless Chromium and checks it works:
 //   node tests/web/viewer_check.mjs http://127.0.0.1:PORT/ OUT_DIR [CHROMIUM]
 // Prints "viewer connected" on stdout once its WebSocket is open (the caller then starts streaming),
+// and, with serve --record-dir, "viewer take started" once it has started a take (the caller streams again),
 // waits for poses, takes two canvas snapshots and screenshots (OUT_DIR/viewer_1.png, viewer_2.png)
 // some frames apart and fails (exit 1) when: a console or page error occurs, a request leaves the
 // server's origin, the WebGL canvas is blank, the two snapshots are (nearly) the same picture (the
 // body did not move), the HUD's counters never showed the server's packets, or the calibration
 // panel does not go from idle to a running countdown with IMU 0's prompt when "Calibrate" is clicked
-// (OUT_DIR/viewer_calibration.png), or, in the output frame (serve --origin start), the first root is
+// (OUT_DIR/viewer_calibration.png), or, with serve --record-dir, the take panel does not record a
+// named take from "Record" to "Stop" (OUT_DIR/viewer_take.png), or, in the output frame (serve --origin start), the first root is
 // not at the origin or the lowest joint leaves the floor. playwright-core comes
 // from web/node_modules (npm ci in web/).
 import { join } from 'node:path';
@@ -52,6 +54,30 @@ async function checkViewer(page, problems) {
     root: window.robustcapRoot,
     placement: window.robustcapPlacement,
   }));
+  // The take panel (serve --record-dir): "Record" starts a take named from the field, it shows its
+  // name and length while poses arrive, "Stop" ends it and the panel shows the finished take.
+  const takeEnabled = await page.evaluate(() => window.robustcapTake && window.robustcapTake.enabled === true);
+  if (takeEnabled) {
+    await page.fill('#take-name', 'viewer take');
+    await page.click('#take-button');
+    await page.waitForFunction(() => window.robustcapTake && window.robustcapTake.recording, null, { timeout: 5000 });
+    console.log('viewer take started');  // the caller streams the clip again now
+    await page.waitForFunction(() => window.robustcapTake && window.robustcapTake.recording && window.robustcapTake.poses >= 10,
+                               null, { timeout: 20000 }).catch(async (e) => {
+      throw new Error(e.message + ' (take state: ' + JSON.stringify(await page.evaluate(() => window.robustcapTake)) + ', panel: ' +
+                      await page.evaluate(() => document.getElementById('take-now').textContent) + ')');
+    });
+    const during = await page.evaluate(() => document.getElementById('take-now').textContent);
+    await page.screenshot({ path: join(outDir, 'viewer_take.png') });
+    await page.click('#take-button');
+    await page.waitForFunction(() => window.robustcapTake && !window.robustcapTake.recording && window.robustcapTake.last, null,
+                               { timeout: 5000 });
+    const last = await page.evaluate(() => window.robustcapTake.last);
+    summary.take = { during, last };
+    if (!during.startsWith('viewer_take:')) problems.push('take panel while recording: ' + during);
+    if (!(last.name === 'viewer_take' && last.poses >= 10 && last.file.endsWith('viewer_take.rec')))
+      problems.push('take panel after stop: ' + JSON.stringify(last));
+  }
   // The calibration panel: idle, then "Calibrate" starts the flow on the server (POST /calibration)
   // and the panel shows step 1's prompt and its countdown.
   const before = await page.evaluate(() => document.getElementById('calib').dataset.phase);
