@@ -267,7 +267,7 @@ void read_authors_multiview(Impl& s, const Lists& lists, const std::vector<std::
   s.cam_t = &lists.get("cam_T", kLayout);
   s.kp = &lists.get("joint2d_mp", kLayout);
   s.kp_key = "joint2d_mp";
-  s.kp_normalised = true;
+  s.kp_normalised = s.protocol.normalised_keypoints;  // MediaPipe's normalised (x, y)
   const io::PyList& names = lists.get("name", kLayout);
   const io::PyList* seq_index = lists.find("seq_index");  // not theirs; honoured when present
   const std::size_t n = s.pose->size();
@@ -377,7 +377,7 @@ void read_authors_3dpw(Impl& s, const Lists& lists) {
   s.cam_t = &lists.get("cam_T", kLayout);
   s.kp = &lists.get("joint2d_mp", kLayout);
   s.kp_key = "joint2d_mp";
-  s.kp_normalised = false;
+  s.kp_normalised = s.protocol.normalised_keypoints;  // pixels (run_3dpw_detector maps them back to the image)
   const io::PyList& names = lists.get("name", kLayout);
   const std::size_t n = s.pose->size();
   for (const auto& [l, key] : {std::pair{s.tran, "tranc"}, {s.ori, "imu_oric"}, {s.acc, "imu_accc"}, {s.cam_k, "cam_K"},
