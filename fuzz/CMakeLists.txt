@@ -11,6 +11,7 @@ set(robustcap_fuzz_npz_seeds ${data}/io/all_dtypes.npz ${data}/io/all_dtypes_com
     ${data}/io/torch/views.npz ${data}/motion/amass_smpl_frame_rate.npz)
 set(robustcap_fuzz_recording_seeds ${data}/eval/sensors/walk_a.npz ${data}/eval/results/walk_a.npz
     ${data}/eval/broken/bad_pose_shape.npz)
+set(robustcap_fuzz_take_seeds ${data}/live/takes/walk_short.rec)
 set(robustcap_fuzz_safetensors_seeds ${data}/io/python.safetensors)
 set(robustcap_fuzz_torch_checkpoint_seeds ${data}/io/torch/state_dict.pt ${data}/io/torch/views.pt
     ${data}/io/torch/nested.pt ${data}/io/torch/cuda.pt ${data}/io/torch/params.pt)
@@ -21,11 +22,11 @@ set(robustcap_fuzz_asf_amc_seeds ${data}/motion/tiny.asf ${data}/motion/tiny.amc
 
 set(ROBUSTCAP_FUZZ_MUTATIONS 20000 CACHE STRING "Mutations per CTest fuzz run (without libFuzzer)")
 
-foreach(name packet npy npz recording safetensors torch_checkpoint bvh asf_amc)
+foreach(name packet npy npz recording take safetensors torch_checkpoint bvh asf_amc)
   set(target fuzz_${name})
   add_executable(${target} ${name}_fuzz.cpp)
   target_include_directories(${target} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-  if(name STREQUAL "packet")
+  if(name STREQUAL "packet" OR name STREQUAL "take")
     target_link_libraries(${target} PRIVATE robustcap::live)
   elseif(name STREQUAL "recording")
     target_link_libraries(${target} PRIVATE robustcap::fusion)

@@ -6,6 +6,7 @@
 #include <cerrno>
 #include <cstring>
 #include <fstream>
+#include <type_traits>
 
 #include "robustcap/base/error.h"
 
@@ -81,7 +82,26 @@ Recording read_recording(const std::filesystem::path& path) {
   std::ifstream f(path, std::ios::binary);
   if (!f) throw Error(ErrorKind::kIo, path.string() + ": cannot open");
   const std::vector<std::uint8_t> data((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
-  const std::string src = path.filename().string();
+  return parse_recording(data, path.filename().string());
+}
+
+namespace {
+
+// A header field of the expected JSON type, else the default; another type is an error naming it.
+template <typename T>
+T header_field(const nlohmann::json& h, const char* key, T fallback, const std::string& src) {
+  if (!h.contains(key) || h[key].is_null()) return fallback;
+  const nlohmann::json& v = h[key];
+  const bool ok = std::is_same_v<T, std::string> ? v.is_string() : std::is_same_v<T, int> ? v.is_number_integer() : false;
+  if (!ok) throw Error(ErrorKind::kFormat, src + ": header " + key + ": expected " +
+                                               (std::is_same_v<T, std::string> ? "a string" : "an integer") + ", got " + v.dump());
+  return v.get<T>();
+}
+
+}  // namespace
+
+Recording parse_recording(std::span<const std::uint8_t> data, std::string_view source) {
+  const std::string src(source);
   if (data.size() < 12 || std::memcmp(data.data(), kMagic, 8) != 0)
     throw Error(ErrorKind::kFormat, src + ": expected a robustcap recording (magic RCAPREC1)");
   const std::uint32_t header_size = get_u32(data.data() + 8);
@@ -91,13 +111,15 @@ Recording read_recording(const std::filesystem::path& path) {
   const nlohmann::json h = nlohmann::json::parse(data.begin() + 12, data.begin() + 12 + header_size, nullptr, false);
   if (h.is_discarded() || !h.is_object() || h.value("format", "") != "robustcap-recording")
     throw Error(ErrorKind::kFormat, src + ": header: expected a robustcap-recording JSON object");
-  if (h.value("version", 0) != 1) throw Error(ErrorKind::kUnsupported, src + ": header version: expected 1");
+  if (header_field<int>(h, "version", 0, src) != 1) throw Error(ErrorKind::kUnsupported, src + ": header version: expected 1");
   Recording r;
-  r.header.weights = h.value("weights", "");
-  r.header.live_estimator = h.value("estimator", "live") == "live";
-  r.header.max_subjects = h.value("max_subjects", 4);
-  r.header.name = h.value("name", "");
-  r.header.started_utc = h.value("started_utc", "");
+  r.header.weights = header_field<std::string>(h, "weights", "", src);
+  r.header.live_estimator = header_field<std::string>(h, "estimator", "live", src) == "live";
+  r.header.max_subjects = header_field<int>(h, "max_subjects", 4, src);
+  if (r.header.max_subjects < 1 || r.header.max_subjects > 64)
+    throw Error(ErrorKind::kFormat, src + ": header max_subjects: expected 1..64, got " + std::to_string(r.header.max_subjects));
+  r.header.name = header_field<std::string>(h, "name", "", src);
+  r.header.started_utc = header_field<std::string>(h, "started_utc", "", src);
   if (h.contains("calibration") && !h["calibration"].is_null())
     r.header.calibration = calibration_from_json(h["calibration"], src + ": header calibration");
   std::size_t pos = 12 + header_size;

@@ -99,9 +99,12 @@ TakeSubject cut_take(const TakeSubject& s, int first, int end) {
 }
 
 TakeSummary summarize_take(const std::filesystem::path& path) {
-  const Recording rec = read_recording(path);
+  return summarize_take(read_recording(path), path.stem().string());
+}
+
+TakeSummary summarize_take(const Recording& rec, const std::string& name) {
   TakeSummary s;
-  s.name = rec.header.name.empty() ? path.stem().string() : rec.header.name;
+  s.name = rec.header.name.empty() ? name : rec.header.name;
   s.started_utc = rec.header.started_utc;
   s.weights = rec.header.weights;
   s.calibrated = rec.header.calibration.has_value();

@@ -158,5 +158,31 @@ TEST(Take, TakesNeedARecordDirAndOneAtATime) {
   std::filesystem::remove_all(dir);
 }
 
+TEST(Take, AHeaderFieldOfTheWrongTypeIsAFormatErrorNamingIt) {
+  const auto file = [](const std::string& header) {
+    std::vector<std::uint8_t> bytes = {'R', 'C', 'A', 'P', 'R', 'E', 'C', '1'};
+    for (int k = 0; k < 4; ++k) bytes.push_back(static_cast<std::uint8_t>(header.size() >> (8 * k)));
+    bytes.insert(bytes.end(), header.begin(), header.end());
+    return bytes;
+  };
+  for (const auto& [header, expected] : std::vector<std::pair<std::string, std::string>>{
+           {R"({"format":"robustcap-recording","version":1,"weights":5})", "t.rec: header weights: expected a string, got 5"},
+           {R"({"format":"robustcap-recording","version":"1"})", "t.rec: header version: expected an integer"},
+           {R"({"format":"robustcap-recording","version":1,"max_subjects":0})", "t.rec: header max_subjects: expected 1..64"},
+           {R"({"format":"robustcap-recording","version":1,"name":["a"]})", "t.rec: header name: expected a string"}}) {
+    try {
+      (void)parse_recording(file(header), "t.rec");
+      ADD_FAILURE() << header << " was accepted";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.kind(), ErrorKind::kFormat) << header;
+      EXPECT_NE(std::string(e.what()).find(expected), std::string::npos) << e.what();
+    }
+  }
+  // A good header with no records: an empty take.
+  const Recording empty = parse_recording(file(R"({"format":"robustcap-recording","version":1,"name":"x"})"), "t.rec");
+  EXPECT_EQ(summarize_take(empty, "t").name, "x");
+  EXPECT_EQ(summarize_take(empty, "t").poses, 0u);
+}
+
 }  // namespace
 }  // namespace robustcap::live

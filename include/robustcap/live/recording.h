@@ -15,6 +15,7 @@
 #include <optional>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -67,6 +68,8 @@ struct Recording {
 // Throws robustcap::Error naming the file and the offset ("rec.bin: record 12 at byte 4410: kind 7,
 // expected 1 or 2").
 Recording read_recording(const std::filesystem::path& path);
+// The same from bytes in memory; `source` names them in messages.
+Recording parse_recording(std::span<const std::uint8_t> data, std::string_view source);
 
 struct ReplayReport {
   std::uint64_t inputs = 0;

@@ -62,7 +62,9 @@ struct TakeSummary {
   std::string weights;
   bool truncated = false;
 };
-// Throws robustcap::Error like read_recording for a file that is not a recording.
+// Throws robustcap::Error like read_recording for a file that is not a recording. `name` is used
+// when the header has none.
 TakeSummary summarize_take(const std::filesystem::path& path);
+TakeSummary summarize_take(const Recording& recording, const std::string& name);
 
 }  // namespace robustcap::live
