@@ -1,5 +1,6 @@
 // robustcap take: the takes `serve --record-dir` records, listed and exported (include/robustcap/live/take.h).
 #include <algorithm>
+#include <array>
 #include <climits>
 #include <cmath>
 #include <cstdio>
@@ -43,6 +44,14 @@ io::NpzFile sensor_npz(const live::Take& take, const live::TakeSubject& s) {
   npz.set("subject", io::NpyArray::from_i32({}, std::span<const std::int32_t>(&subject, 1)));
   const std::string estimator = take.header.live_estimator ? "live" : "paper";
   npz.set("estimator", io::NpyArray::from_string(estimator));
+  if (s.has_camera_K) {
+    std::array<float, 9> K;
+    for (int k = 0; k < 9; ++k) K[k] = s.camera_K(k / 3, k % 3);
+    npz.set("cam_K", io::NpyArray::from_f32({3, 3}, K));
+    const std::int32_t size[2] = {static_cast<std::int32_t>(std::lround(s.image_size_px[0])),
+                                  static_cast<std::int32_t>(std::lround(s.image_size_px[1]))};
+    npz.set("image_size", io::NpyArray::from_i32({2}, size));
+  }
   if (take.header.calibration)
     npz.set("calibration", io::NpyArray::from_string(live::calibration_to_json(*take.header.calibration).dump()));
   return npz;

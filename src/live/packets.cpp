@@ -398,6 +398,9 @@ Status parse_json(std::span<const std::uint8_t> b, Packet& out) noexcept {
       if (!K.allFinite() || !(K(0, 0) > 0) || !(K(1, 1) > 0) || !(size[0] > 0) || !(size[1] > 0) || !std::isfinite(size[0]) ||
           !std::isfinite(size[1]))
         return Status::failure(ErrorKind::kValue, "JSON keypoint packet: K and image_size: expected positive focal lengths and size");
+      out.has_camera_K = true;
+      out.camera_K = K;
+      out.image_size_px = {size[0], size[1]};
       // Image-normalised -> pixels -> z = 1 plane (spec §10.5: (x, y) := K^-1 (u, v, 1)).
       for (auto& lm : out.keypoints) {
         const float u = lm[0] * size[0], v = lm[1] * size[1];
@@ -508,6 +511,7 @@ std::string header_json(const char* type, const Packet& p) {
 }  // namespace
 
 Status parse_packet(std::span<const std::uint8_t> bytes, Packet& out) noexcept {
+  out.has_camera_K = false;
   if (bytes.empty()) return Status::failure(ErrorKind::kFormat, "packet: empty");
   if (bytes.size() >= 4 && std::memcmp(bytes.data(), kBinaryMagic.data(), 4) == 0) return parse_binary(bytes, out);
   std::size_t k = 0;

@@ -62,6 +62,15 @@ Take read_take(const Recording& recording, const fusion::MethodWeights& weights,
                                        recording.header.weights + "'): " + std::to_string(take.replay.mismatches) +
                                        " of " + std::to_string(take.replay.recorded_outputs) +
                                        " poses differ; pass the take's weights");
+  // The intrinsics image-normalised keypoints came with (the inputs again: the replay converted them).
+  Packet packet;
+  for (const auto& rec : recording.records)
+    if (rec.kind == RecordKind::kInput && parse_packet(rec.payload, packet) && packet.has_camera_K) {
+      TakeSubject& s = subject(packet.subject);
+      s.has_camera_K = true;
+      s.camera_K = packet.camera_K;
+      s.image_size_px = packet.image_size_px;
+    }
   PoseFrame f;
   for (const auto& rec : recording.records) {
     if (rec.kind != RecordKind::kOutput) continue;

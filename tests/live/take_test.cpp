@@ -1,8 +1,9 @@
 // A take started in the middle of a session stands alone: the server starts every subject afresh
 // and records the session packets in effect first, so read_take's replay of the file alone gives the
 // recorded poses bit for bit, and the estimator run over its sensor frames (what `run --live` does)
-// gives them again. A second subject that joined the take gets its own sequence; the summary counts
-// what the file holds without weights.
+// gives them again. A second subject that joined the take (sending image-normalised keypoints with
+// its K, as the capture page does) gets its own sequence and keeps that K; the summary counts what
+// the file holds without weights.
 #include "robustcap/live/take.h"
 
 #include <gtest/gtest.h>
@@ -45,14 +46,35 @@ struct Sender {
     p.camera_R_model = s.camera.camera_R_world;
     ASSERT_TRUE(server.submit(std::span(buf.data(), encode_session_binary(p, buf)), Transport::kUdp).ok());
   }
-  void frame(const synth::SensorSequence& s, int t, std::uint16_t subject) {
+  // Keypoints as the capture page sends them: image-normalised, with its K and image size.
+  static std::string normalised_keypoints(const Packet& p, const Mat3f& K, float w, float h) {
+    std::string j = "{\"type\":\"keypoints\",\"subject\":" + std::to_string(p.subject) + ",\"seq\":" +
+                    std::to_string(p.sequence) + ",\"t_ns\":" + std::to_string(p.t_ns) + ",\"space\":\"normalized\",\"K\":[";
+    for (int r = 0; r < 3; ++r)
+      j += std::string(r ? "," : "") + "[" + std::to_string(K(r, 0)) + "," + std::to_string(K(r, 1)) + "," +
+           std::to_string(K(r, 2)) + "]";
+    j += "],\"image_size\":[" + std::to_string(w) + "," + std::to_string(h) + "],\"landmarks\":[";
+    for (int n = 0; n < body::kNumLandmarks; ++n) {
+      const auto& lm = p.keypoints[n];
+      const float u = K(0, 0) * lm[0] + K(0, 2), v = K(1, 1) * lm[1] + K(1, 2);
+      j += std::string(n ? "," : "") + "[" + std::to_string(u / w) + "," + std::to_string(v / h) + "," + std::to_string(lm[2]) + "]";
+    }
+    return j + "]}";
+  }
+  void frame(const synth::SensorSequence& s, int t, std::uint16_t subject, bool normalised = false) {
     Packet p;
     fill_frame_packet(s, t, p);
     p.subject = subject;
     p.t_ns = 1'000'000'000 + t * 16'666'667LL;
     if (t % 2 == 0) {
       p.type = PacketType::kKeypoints;
-      ASSERT_TRUE(server.submit(std::span(buf.data(), encode_keypoints_binary(p, buf)), Transport::kUdp).ok());
+      if (normalised) {
+        const std::string j = normalised_keypoints(p, s.camera.K, static_cast<float>(s.camera.width_px),
+                                                   static_cast<float>(s.camera.height_px));
+        ASSERT_TRUE(server.submit(std::span(reinterpret_cast<const std::uint8_t*>(j.data()), j.size()), Transport::kWebSocket).ok());
+      } else {
+        ASSERT_TRUE(server.submit(std::span(buf.data(), encode_keypoints_binary(p, buf)), Transport::kUdp).ok());
+      }
     }
     p.type = PacketType::kImu;
     ASSERT_TRUE(server.submit(std::span(buf.data(), encode_imu_binary(p, buf)), Transport::kUdp).ok());
@@ -81,7 +103,7 @@ TEST(Take, ATakeStartedMidSessionReplaysAndRunsAlone) {
   const std::string file = server.start_take("mid session");
   for (int t = 60; t < 150; ++t) {
     send.frame(a, t, 0);
-    if (t >= 100) send.frame(b, t, 1);  // subject 1 streams only from frame 100
+    if (t >= 100) send.frame(b, t, 1, true);  // subject 1 streams only from frame 100, as the capture page
   }
   const nlohmann::json stopped = server.stop_take();
   EXPECT_EQ(stopped["poses"], 90 + 50);
@@ -111,6 +133,12 @@ TEST(Take, ATakeStartedMidSessionReplaysAndRunsAlone) {
       ASSERT_EQ(again.p_camera_root[t], s.live.p_camera_root[t]) << "frame " << t;
       for (int j = 0; j < body::kNumJoints; ++j)
         ASSERT_EQ(again.pose[t * body::kNumJoints + j], s.live.pose[t * body::kNumJoints + j]) << "frame " << t;
+    }
+    // Subject 1's keypoints came image-normalised: the take keeps the sender's K and image size.
+    EXPECT_EQ(s.has_camera_K, s.subject == 1);
+    if (s.subject == 1) {
+      EXPECT_LT((s.camera_K - b.camera.K).cwiseAbs().maxCoeff(), 1e-3f);
+      EXPECT_EQ(s.image_size_px[0], static_cast<float>(b.camera.width_px));
     }
     // The timestamps are the readings' (subject 0's take starts at its frame 60).
     EXPECT_EQ(s.t_ns.front(), 1'000'000'000 + (s.subject == 0 ? 60 : 100) * 16'666'667LL);

@@ -73,6 +73,12 @@ struct Packet {
   ImuPacket imu;                        // kImu, kAuthorsFrame (camera frame)
   Keypoints keypoints{};                // kKeypoints, kAuthorsFrame
   Mat3f camera_R_model = Mat3f::Identity();  // kSession, kAuthorsFrame (RCM field)
+  // kKeypoints sent image-normalised (JSON "space":"normalized"): the sender's intrinsics and image
+  // size, with which the parser put them on the z = 1 plane (a take's sensor file keeps them).
+  // has_camera_K is false for every other packet.
+  bool has_camera_K = false;
+  Mat3f camera_K = Mat3f::Identity();
+  std::array<float, 2> image_size_px{};
 };
 
 // Parses one datagram or message. Failures: kFormat (not any of the encodings, wrong size, syntax),

@@ -11,6 +11,7 @@
 // A recording cut short (a killed server) gives everything up to its last complete record.
 //
 // Whole-take, offline code: it allocates and throws robustcap::Error.
+#include <array>
 #include <cstdint>
 #include <filesystem>
 #include <string>
@@ -28,6 +29,11 @@ struct TakeSubject {
   fusion::SequenceResult live;      // the poses the server sent for it (the recorded outputs)
   std::vector<std::int64_t> t_ns;   // each frame's reading timestamp (the sender's clock)
   bool gravity_changed = false;     // a session packet changed the gravity mid-take (the file has the first)
+  // The intrinsics and image size its keypoints came with, when the sender sent them image-normalised
+  // (the capture page does); the last ones of the take.
+  bool has_camera_K = false;
+  Mat3f camera_K = Mat3f::Identity();
+  std::array<float, 2> image_size_px{};
 };
 
 struct Take {
