@@ -18,8 +18,8 @@
 #include <cstring>
 #include <ctime>
 #include <filesystem>
-#include <optional>
 #include <mutex>
+#include <optional>
 #include <set>
 #include <thread>
 #include <vector>
@@ -408,12 +408,12 @@ struct Server::Impl {
     return 200;
   }
   void start_calibration(std::optional<HoldPose> pose) {
+    CalibrationFlowOptions o = options.calibration_flow;
+    if (pose) o.calibration.pose = *pose;
+    std::lock_guard lock(process_mutex);  // a take may start or stop on another thread
     if (recording)
       throw Error(ErrorKind::kUsage, "calibration: refused while recording (the recording keeps the calibration it started "
                                      "with); calibrate first, then record (--record, or a take)");
-    CalibrationFlowOptions o = options.calibration_flow;
-    if (pose) o.calibration.pose = *pose;
-    std::lock_guard lock(process_mutex);
     calibration_flow.emplace(o);
     calibration_error.clear();
     calibration_flow->start(steady_ns());
