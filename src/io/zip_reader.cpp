@@ -15,6 +15,12 @@ constexpr std::uint64_t kMaxDeflateRatio = 1032;
 
 ZipReader::ZipReader(std::span<const std::uint8_t> bytes, std::string_view name)
     : name_(name), archive_size_(bytes.size()) {
+  // The smallest zip is its 22-byte end-of-central-directory record (what np.savez writes for no
+  // arrays); libzip would read a shorter buffer, an empty file included, as an archive with no entries.
+  constexpr std::size_t kEndOfCentralDirectoryBytes = 22;
+  if (bytes.size() < kEndOfCentralDirectoryBytes)
+    throw Error(ErrorKind::kFormat, name_ + ": expected a zip archive of at least 22 bytes, got " +
+                                        std::to_string(bytes.size()) + (bytes.empty() ? " (an empty file)" : " (truncated)"));
   zip_error_t error;
   zip_error_init(&error);
   zip_source_t* source = zip_source_buffer_create(bytes.data(), bytes.size(), 0, &error);

@@ -151,6 +151,15 @@ TEST(Npz, EmptyArchiveRoundTrips) {
   expect_error([&] { back.at("poses"); }, ErrorKind::kMissing, {"no array 'poses' (has: none)"});
 }
 
+TEST(Npz, AnEmptyOrTruncatedFileIsAnErrorNotAnEmptyArchive) {
+  ScratchDir dir;
+  { std::ofstream(dir / "zero.npz"); }
+  expect_error([&] { read_npz(dir / "zero.npz"); }, ErrorKind::kFormat,
+               {"zero.npz: expected a zip archive of at least 22 bytes, got 0 (an empty file)"});
+  const std::uint8_t cut[10] = {'P', 'K', 5, 6};
+  expect_error([&] { parse_npz(cut, "cut.npz"); }, ErrorKind::kFormat, {"cut.npz: expected a zip archive", "got 10 (truncated)"});
+}
+
 TEST(Npy, SerializeParseRoundTripIncludingVersion2Headers) {
   const std::vector<float> values = {1.5f, -2.0f, 0.0f, 3.25f, 1e-30f, -7.0f};
   const NpyArray a = NpyArray::from_f32({2, 3}, values);
