@@ -3,7 +3,8 @@
 # `run --bvh` on a synthesised CMU walk (random camera: pitched, rolled and turned) import with 24
 # bones at 60 fps and every frame, the lowest bone head over the take 0-0.15 m above Blender's floor
 # and the first root within 1 cm of the origin horizontally; the same run's AMASS export, read back
-# by `robustcap info`, stands the same way. Exits 77 (CTest's skip) when Blender is not installed.
+# by `robustcap info`, stands the same way; so does a live take (`serve --record` of the walk streamed
+# by `simulate`) exported by `take export`. Exits 77 (CTest's skip) when Blender is not installed.
 #
 #   tests/blender/exports_on_floor.sh ROBUSTCAP_CLI SOURCE_DIR
 set -euo pipefail
@@ -56,4 +57,17 @@ if ! python3 -c "$python_check" "$(value lowest_sole_m)" "$(value lowest_joint_m
   exit 1
 fi
 echo "amass check ok"
+
+# A live take: the walk streamed by `simulate` into `serve --record`, exported by `take export`.
+"$cli" serve --udp-port 0 --http-port -1 --unity-port -1 --record "$work/take.rec" -q > "$work/serve.out" 2>&1 &
+serve_pid=$!
+for _ in $(seq 100); do grep -q "udp 127.0.0.1:" "$work/serve.out" 2> /dev/null && break; sleep 0.1; done
+udp_port=$(sed -n 's/.*udp 127.0.0.1:\([0-9]*\).*/\1/p' "$work/serve.out")
+"$cli" simulate "$source_dir/data/cmu/02_01.bvh" --to "127.0.0.1:$udp_port" --fast --seed 5 -q --max-frames 300
+sleep 0.5
+kill -TERM "$serve_pid"
+wait "$serve_pid" || true
+"$cli" take export "$work/take.rec" -o "$work/take" -q
+take_frames=$(frames_of "$work/take/take.result.npz" pose)
+blender_check "$work/take/take.bvh" --bones 24 --fps 60 --frames "$take_frames"
 echo "exports stand on the floor at the origin"
