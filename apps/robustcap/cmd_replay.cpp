@@ -1,12 +1,13 @@
 // robustcap replay: re-runs a recording of `robustcap serve` and checks its poses bit for bit.
 #include <cstdio>
 #include <filesystem>
+#include <map>
 #include <string>
 #include <vector>
 
 #include "command_registry.h"
 #include "robustcap/base/error.h"
-#include "robustcap/io/npy.h"
+#include "robustcap/fusion/sequence_runner.h"
 #include "robustcap/live/recording.h"
 
 namespace robustcap::cli {
@@ -24,20 +25,29 @@ int run_replay(const ReplayArgs& a) {
                  name.c_str());
   const fusion::MethodWeights weights = fusion::MethodWeights::load(a.weights);
   const body::BodyModel body = a.body.empty() ? body::BodyModel::default_body() : body::BodyModel::load_smpl_npz(a.body);
-  std::vector<float> pose, tran, subject;
+  // The replayed poses per subject, as result files (the result-file contract).
+  std::map<int, fusion::SequenceResult> results;
+  const fusion::EstimatorOptions thresholds =
+      rec.header.live_estimator ? fusion::EstimatorOptions::live_values() : fusion::EstimatorOptions{};
   const live::ReplayReport r = live::replay(rec, weights, body, [&](const live::PoseFrame& f, const live::LiveEngine&) {
-    for (const auto& R : f.local_rotations)
-      for (int k = 0; k < 9; ++k) pose.push_back(R(k / 3, k % 3));
-    for (int d = 0; d < 3; ++d) tran.push_back(f.p_camera_root[d]);
-    subject.push_back(f.subject);
+    fusion::SequenceResult& out = results[f.subject];
+    out.pose.insert(out.pose.end(), f.local_rotations.begin(), f.local_rotations.end());
+    out.p_camera_root.push_back(f.p_camera_root);
+    out.confidence.push_back(f.confidence);
+    out.contact.push_back(f.contact);
+    out.regime.push_back(fusion::confidence_regime(f.confidence, thresholds));
+    ++out.frames;
   });
   if (!a.output.empty()) {
-    const std::int64_t T = static_cast<std::int64_t>(subject.size());
-    io::NpzFile out(a.output);
-    out.set("pose", io::NpyArray::from_f32({T, 24, 3, 3}, pose));
-    out.set("tran", io::NpyArray::from_f32({T, 3}, tran));
-    out.set("subject", io::NpyArray::from_f32({T}, subject));
-    io::write_npz(a.output, out);
+    const std::filesystem::path out(a.output);
+    for (const auto& [subject, result] : results) {
+      // One subject: the file asked for; several: NAME-sK.npz beside it.
+      const std::filesystem::path file =
+          results.size() == 1 ? out
+                              : out.parent_path() / (out.stem().string() + "-s" + std::to_string(subject) + out.extension().string());
+      fusion::write_result_file(file, result);
+      std::printf("replay: subject %d: %d poses -> %s\n", subject, result.frames, file.string().c_str());
+    }
   }
   std::printf("replay: %llu inputs, %llu recorded poses, %llu replayed%s: %s\n", static_cast<unsigned long long>(r.inputs),
               static_cast<unsigned long long>(r.recorded_outputs), static_cast<unsigned long long>(r.replayed_outputs),
@@ -55,7 +65,9 @@ const CommandRegistration registration("replay", 62, [](CLI::App& app) -> RunFun
   app.add_option("FILE", a->recording, "Recording written by serve --record")->required()->check(CLI::ExistingFile);
   app.add_option("--weights", a->weights, "The weights the server ran (.pt or .safetensors)")->required()->check(CLI::ExistingFile);
   app.add_option("--body", a->body, "The body model the server ran; default: the built-in body")->check(CLI::ExistingFile);
-  app.add_option("-o,--output", a->output, "Also write the replayed poses (.npz: pose, tran, subject)");
+  app.add_option("-o,--output", a->output,
+                 "Also write the replayed poses as a result file (pose, tran, confidence, contact: what run writes "
+                 "and eval, convert read); several subjects: NAME-sK.npz each. `take export` writes more");
   return [a] { return run_replay(*a); };
 });
 

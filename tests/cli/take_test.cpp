@@ -1,7 +1,8 @@
 // Takes end to end: `robustcap simulate` into `serve --record-dir`, a take started and stopped over
 // HTTP (what the viewer's take panel does), then `take export`: its sensor file through `run` gives
-// the live poses bit for bit, its BVH opens in assimp with the take's frame count, its AMASS file
-// reads back in `robustcap info` at the take's duration, and a cut keeps the frames asked for.
+// the live poses bit for bit (so does `replay -o`), its BVH opens in assimp with the take's frame
+// count, its AMASS file reads back in `robustcap info` at the take's duration, and a cut keeps the
+// frames asked for.
 // `take list` on a folder of three takes and two foreign files lists the takes and names the others
 // unreadable. A server killed with SIGKILL about 3 s into a take still exports every frame up to the
 // last 100 ms.
@@ -111,6 +112,14 @@ TEST_F(TakeCli, ASimulatedTakeExportsToFilesRunAssimpAndInfoRead) {
   EXPECT_TRUE(live_pose == run_pose) << "run on the exported sensors differs from the live poses";
   EXPECT_TRUE(live_tran == run_tran);
   EXPECT_EQ(io::read_npz(out / "walk_1.sensors.npz").at("t_ns").shape[0], kClipFrames);
+
+  // `replay -o` writes the same poses as a result file.
+  const CliResult rp = run_cli("replay " + file + " --weights " + kWeights.string() + " -o " + (dir_ / "replay.npz").string());
+  ASSERT_EQ(rp.exit_code, 0) << rp.output;
+  EXPECT_NE(rp.output.find("bit-exact"), std::string::npos) << rp.output;
+  EXPECT_TRUE(f32(dir_ / "replay.npz", "pose") == live_pose);
+  EXPECT_TRUE(f32(dir_ / "replay.npz", "tran") == live_tran);
+  EXPECT_EQ(io::read_npz(dir_ / "replay.npz").at("contact").shape, (std::vector<std::int64_t>{kClipFrames, 2}));
 
   // The BVH in assimp: it opens, and its animation has the take's frame count.
   if (run_command("command -v assimp > /dev/null").exit_code == 0) {
