@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "command_registry.h"
+#include "robustcap/base/endpoint.h"
 #include "robustcap/base/error.h"
 #include "robustcap/live/calibration_flow.h"
 #include "robustcap/live/packets.h"
@@ -77,14 +78,9 @@ int run_calibrate(CalibrateArgs& a) {
   a.flow.calibration.pose = pose;
   if (a.subject < 0 || a.subject > 65535)
     throw Error(ErrorKind::kValue, "--subject: expected 0..65535, got " + std::to_string(a.subject));
-  const auto colon = a.listen.rfind(':');
-  if (colon == std::string::npos || colon == 0)
-    throw Error(ErrorKind::kValue, "--listen: expected HOST:PORT, got '" + a.listen + "'");
-  const std::string host = a.listen.substr(0, colon), port_text = a.listen.substr(colon + 1);
-  char* end = nullptr;
-  const long port = std::strtol(port_text.c_str(), &end, 10);
-  if (port_text.empty() || *end || port < 0 || port > 65535)
-    throw Error(ErrorKind::kValue, "--listen: expected a port 0..65535 after ':', got '" + port_text + "'");
+  const Endpoint listen = parse_endpoint(a.listen, "--listen", 0);
+  const std::string& host = listen.host;
+  const int port = listen.port;
   sockaddr_in address{};
   address.sin_family = AF_INET;
   address.sin_port = htons(static_cast<std::uint16_t>(port));

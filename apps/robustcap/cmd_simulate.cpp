@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "command_registry.h"
+#include "robustcap/base/endpoint.h"
 #include "robustcap/base/error.h"
 #include "robustcap/body/body_model.h"
 #include "robustcap/io/npy.h"
@@ -32,12 +33,9 @@ int run_simulate(SimulateArgs& a) {
   if (!live::parse_rig_format(a.format, a.rig.format))
     throw Error(ErrorKind::kValue, "--format: expected binary, json or authors, got '" + a.format + "'");
   for (const auto& d : a.dropouts) a.rig.dropouts.push_back(live::parse_sensor_dropout(d));
-  const auto colon = a.to.rfind(':');
-  if (colon == std::string::npos) throw Error(ErrorKind::kValue, "--to: expected HOST:PORT, got '" + a.to + "'");
-  const std::string host = a.to.substr(0, colon);
-  char* end = nullptr;
-  const long port = std::strtol(a.to.c_str() + colon + 1, &end, 10);
-  if (*end || port < 1 || port > 65535) throw Error(ErrorKind::kValue, "--to: expected a port 1..65535, got '" + a.to.substr(colon + 1) + "'");
+  const Endpoint to = parse_endpoint(a.to, "--to");
+  const std::string& host = to.host;
+  const int port = to.port;
 
   const body::BodyModel model = a.body.empty() ? body::BodyModel::default_body() : body::BodyModel::load_smpl_npz(a.body);
   motion::Motion motion = motion::load_motion(a.motion, model);

@@ -1,30 +1,22 @@
 #include "robustcap/live/engine.h"
 
-#include <bit>
 #include <cstring>
 
 #include "robustcap/base/error.h"
+#include "robustcap/base/little_endian.h"
 #include "robustcap/math/filled.h"
 
 namespace robustcap::live {
 namespace {
 
+// The pose frame's fields in order, little-endian (base/little_endian.h).
 template <typename T> void put(std::uint8_t*& p, T v) noexcept {
-  std::uint8_t b[sizeof(T)];
-  std::memcpy(b, &v, sizeof(T));
-  if constexpr (std::endian::native == std::endian::big)
-    for (std::size_t k = 0; k < sizeof(T) / 2; ++k) std::swap(b[k], b[sizeof(T) - 1 - k]);
-  std::memcpy(p, b, sizeof(T));
+  store_le(p, v);
   p += sizeof(T);
 }
 template <typename T> T get(const std::uint8_t*& p) noexcept {
-  std::uint8_t b[sizeof(T)];
-  std::memcpy(b, p, sizeof(T));
-  if constexpr (std::endian::native == std::endian::big)
-    for (std::size_t k = 0; k < sizeof(T) / 2; ++k) std::swap(b[k], b[sizeof(T) - 1 - k]);
+  const T v = load_le<T>(p);
   p += sizeof(T);
-  T v;
-  std::memcpy(&v, b, sizeof(T));
   return v;
 }
 

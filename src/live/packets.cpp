@@ -1,7 +1,6 @@
 #include "robustcap/live/packets.h"
 
 #include <algorithm>
-#include <bit>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
@@ -12,29 +11,13 @@
 
 #include <simdjson.h>
 
+#include "robustcap/base/little_endian.h"
+
 namespace robustcap::live {
 namespace {
 
 constexpr float kRotationTolerance = 1e-3f;  // the estimator's frame check
 constexpr float kQuaternionTolerance = 1e-2f;
-
-// Little-endian loads and stores (the wire format is little-endian whatever the host).
-template <typename T> T load_le(const std::uint8_t* p) noexcept {
-  std::uint8_t b[sizeof(T)];
-  for (std::size_t k = 0; k < sizeof(T); ++k) b[k] = p[k];
-  if constexpr (std::endian::native == std::endian::big)
-    for (std::size_t k = 0; k < sizeof(T) / 2; ++k) std::swap(b[k], b[sizeof(T) - 1 - k]);
-  T v;
-  std::memcpy(&v, b, sizeof(T));
-  return v;
-}
-template <typename T> void store_le(std::uint8_t* p, T v) noexcept {
-  std::uint8_t b[sizeof(T)];
-  std::memcpy(b, &v, sizeof(T));
-  if constexpr (std::endian::native == std::endian::big)
-    for (std::size_t k = 0; k < sizeof(T) / 2; ++k) std::swap(b[k], b[sizeof(T) - 1 - k]);
-  for (std::size_t k = 0; k < sizeof(T); ++k) p[k] = b[k];
-}
 
 Status check_rotation(const Mat3f& R, int imu) noexcept {
   if (!R.allFinite()) return Status::failure(ErrorKind::kValue, "imu %d R: expected finite values, got a NaN or inf", imu);

@@ -9,20 +9,12 @@
 #include <type_traits>
 
 #include "robustcap/base/error.h"
+#include "robustcap/base/little_endian.h"
 
 namespace robustcap::live {
 namespace {
 
 constexpr char kMagic[8] = {'R', 'C', 'A', 'P', 'R', 'E', 'C', '1'};
-
-void put_u32(std::uint8_t* p, std::uint32_t v) noexcept {
-  for (int k = 0; k < 4; ++k) p[k] = static_cast<std::uint8_t>(v >> (8 * k));
-}
-std::uint32_t get_u32(const std::uint8_t* p) noexcept {
-  std::uint32_t v = 0;
-  for (int k = 0; k < 4; ++k) v |= static_cast<std::uint32_t>(p[k]) << (8 * k);
-  return v;
-}
 
 }  // namespace
 
@@ -45,7 +37,7 @@ RecordingWriter::RecordingWriter(const std::filesystem::path& path, const Record
   const std::string json = recording_header_json(header).dump();
   std::vector<std::uint8_t> head(12 + json.size());
   std::memcpy(head.data(), kMagic, 8);
-  put_u32(head.data() + 8, static_cast<std::uint32_t>(json.size()));
+  store_le<std::uint32_t>(head.data() + 8, static_cast<std::uint32_t>(json.size()));
   std::memcpy(head.data() + 12, json.data(), json.size());
   if (::write(fd_, head.data(), head.size()) != static_cast<ssize_t>(head.size())) {
     ::close(fd_);
@@ -62,7 +54,7 @@ void RecordingWriter::write_record(RecordKind kind, std::span<const std::uint8_t
     ++write_errors_;
     return;
   }
-  put_u32(buffer_.data(), static_cast<std::uint32_t>(payload.size() + 1));
+  store_le<std::uint32_t>(buffer_.data(), static_cast<std::uint32_t>(payload.size() + 1));
   buffer_[4] = static_cast<std::uint8_t>(kind);
   std::memcpy(buffer_.data() + 5, payload.data(), payload.size());
   // One write per record: the kernel has it once write() returns, whatever happens to the process.
@@ -104,7 +96,7 @@ Recording parse_recording(std::span<const std::uint8_t> data, std::string_view s
   const std::string src(source);
   if (data.size() < 12 || std::memcmp(data.data(), kMagic, 8) != 0)
     throw Error(ErrorKind::kFormat, src + ": expected a robustcap recording (magic RCAPREC1)");
-  const std::uint32_t header_size = get_u32(data.data() + 8);
+  const std::uint32_t header_size = load_le<std::uint32_t>(data.data() + 8);
   if (12 + static_cast<std::size_t>(header_size) > data.size())
     throw Error(ErrorKind::kFormat, src + ": header of " + std::to_string(header_size) + " bytes, file has " +
                                         std::to_string(data.size() - 12));
@@ -128,7 +120,7 @@ Recording parse_recording(std::span<const std::uint8_t> data, std::string_view s
       r.truncated_tail = true;
       break;
     }
-    const std::uint32_t n = get_u32(data.data() + pos);
+    const std::uint32_t n = load_le<std::uint32_t>(data.data() + pos);
     if (n == 0)
       throw Error(ErrorKind::kFormat, src + ": record " + std::to_string(r.records.size()) + " at byte " +
                                           std::to_string(pos) + ": length 0, expected >= 1");

@@ -26,6 +26,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "robustcap/base/endpoint.h"
 #include "robustcap/base/error.h"
 #include "robustcap/live/recording.h"
 #include "robustcap/live/vmc.h"
@@ -152,16 +153,7 @@ void ServerOptions::validate() const {
     throw Error(ErrorKind::kValue, "ServerOptions.stats_log_interval_s: expected >= 0");
   if (!record_path.empty() && !record_dir.empty())
     throw Error(ErrorKind::kValue, "--record and --record-dir: expected one of them, got both");
-  if (!vmc_target.empty()) {
-    const auto colon = vmc_target.rfind(':');
-    if (colon == std::string::npos || colon == 0)
-      throw Error(ErrorKind::kValue, "--vmc: expected HOST:PORT, got '" + vmc_target + "'");
-    const std::string port = vmc_target.substr(colon + 1);
-    char* end = nullptr;
-    const long p = std::strtol(port.c_str(), &end, 10);
-    if (port.empty() || *end || p < 1 || p > 65535)
-      throw Error(ErrorKind::kValue, "--vmc: expected a port 1..65535 after ':', got '" + port + "'");
-  }
+  if (!vmc_target.empty()) (void)parse_endpoint(vmc_target, "--vmc");
 }
 
 struct Server::Impl {
@@ -627,8 +619,8 @@ void Server::start() {
     s.udp_bound = bound_port(s.udp_fd);
   }
   if (!o.vmc_target.empty()) {
-    const auto colon = o.vmc_target.rfind(':');
-    s.vmc_addr = resolve(o.vmc_target.substr(0, colon), std::stoi(o.vmc_target.substr(colon + 1)), "--vmc");
+    const Endpoint vmc = parse_endpoint(o.vmc_target, "--vmc");
+    s.vmc_addr = resolve(vmc.host, vmc.port, "--vmc");
     s.vmc_fd = ::socket(AF_INET, SOCK_DGRAM | SOCK_CLOEXEC, 0);
     const int big = 1 << 20;
     ::setsockopt(s.vmc_fd, SOL_SOCKET, SO_SNDBUF, &big, sizeof big);
