@@ -9,6 +9,7 @@
 #include "robustcap/base/error.h"
 #include "robustcap/fusion/sequence_runner.h"
 #include "robustcap/live/recording.h"
+#include "robustcap/live/take.h"
 
 namespace robustcap::cli {
 namespace {
@@ -30,13 +31,7 @@ int run_replay(const ReplayArgs& a) {
   const fusion::EstimatorOptions thresholds =
       rec.header.live_estimator ? fusion::EstimatorOptions::live_values() : fusion::EstimatorOptions{};
   const live::ReplayReport r = live::replay(rec, weights, body, [&](const live::PoseFrame& f, const live::LiveEngine&) {
-    fusion::SequenceResult& out = results[f.subject];
-    out.pose.insert(out.pose.end(), f.local_rotations.begin(), f.local_rotations.end());
-    out.p_camera_root.push_back(f.p_camera_root);
-    out.confidence.push_back(f.confidence);
-    out.contact.push_back(f.contact);
-    out.regime.push_back(fusion::confidence_regime(f.confidence, thresholds));
-    ++out.frames;
+    live::append_pose(f, results[f.subject], thresholds);
   });
   if (!a.output.empty()) {
     const std::filesystem::path out(a.output);

@@ -368,13 +368,18 @@ struct Server::Impl {
               code, code == 200 ? "OK" : code == 409 ? "Conflict" : code == 500 ? "Internal Server Error" : "Bad Request", text.size());
     mg_write(c, text.data(), text.size());
   }
+  // A request's body, at most 4 KB (the JSON requests of /calibration and /take are a few bytes).
+  static std::string request_body(mg_connection* c, const mg_request_info* info) {
+    std::string body(static_cast<std::size_t>(std::min<long long>(std::max<long long>(info->content_length, 0), 4096)), '\0');
+    if (!body.empty()) body.resize(static_cast<std::size_t>(std::max(0, mg_read(c, body.data(), body.size()))));
+    return body;
+  }
   static int on_calibration(mg_connection* c, void* self) {
     Impl* s = static_cast<Impl*>(self);
     const mg_request_info* info = mg_get_request_info(c);
     const std::string method = info->request_method ? info->request_method : "";
     if (method == "POST") {
-      std::string body(std::min<long long>(std::max<long long>(info->content_length, 0), 4096), '\0');
-      if (!body.empty()) body.resize(static_cast<std::size_t>(std::max(0, mg_read(c, body.data(), body.size()))));
+      const std::string body = request_body(c, info);
       std::optional<HoldPose> pose;
       if (!body.empty()) {
         const nlohmann::json request = nlohmann::json::parse(body, nullptr, false);
@@ -519,8 +524,7 @@ struct Server::Impl {
     const mg_request_info* info = mg_get_request_info(c);
     const std::string method = info->request_method ? info->request_method : "";
     if (method == "POST") {
-      std::string body(std::min<long long>(std::max<long long>(info->content_length, 0), 4096), '\0');
-      if (!body.empty()) body.resize(static_cast<std::size_t>(std::max(0, mg_read(c, body.data(), body.size()))));
+      const std::string body = request_body(c, info);
       const nlohmann::json request = nlohmann::json::parse(body, nullptr, false);
       const std::string action = request.is_object() && request.contains("action") && request["action"].is_string()
                                      ? request["action"].get<std::string>()

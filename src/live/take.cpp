@@ -17,6 +17,12 @@ void append_sensor_frame(const fusion::SensorFrame& f, fusion::SensorRecording& 
   ++r.frames;
 }
 
+template <typename T> void keep_range(std::vector<T>& v, std::size_t per_frame, int first, int end) {
+  v = std::vector<T>(v.begin() + static_cast<std::ptrdiff_t>(per_frame * first), v.begin() + static_cast<std::ptrdiff_t>(per_frame * end));
+}
+
+}  // namespace
+
 void append_pose(const PoseFrame& f, fusion::SequenceResult& r, const fusion::EstimatorOptions& thresholds) {
   r.pose.insert(r.pose.end(), f.local_rotations.begin(), f.local_rotations.end());
   r.p_camera_root.push_back(f.p_camera_root);
@@ -25,12 +31,6 @@ void append_pose(const PoseFrame& f, fusion::SequenceResult& r, const fusion::Es
   r.regime.push_back(fusion::confidence_regime(f.confidence, thresholds));
   ++r.frames;
 }
-
-template <typename T> void keep_range(std::vector<T>& v, std::size_t per_frame, int first, int end) {
-  v = std::vector<T>(v.begin() + static_cast<std::ptrdiff_t>(per_frame * first), v.begin() + static_cast<std::ptrdiff_t>(per_frame * end));
-}
-
-}  // namespace
 
 Take read_take(const Recording& recording, const fusion::MethodWeights& weights, const body::BodyModel& body) {
   Take take;

@@ -48,6 +48,10 @@ struct Take {
 // from the recorded ones (other weights than the take's, naming both).
 Take read_take(const Recording& recording, const fusion::MethodWeights& weights, const body::BodyModel& body);
 
+// One pose frame appended to a result (its regime from `thresholds`, the estimator options the
+// poses were made with): how the live poses become result files.
+void append_pose(const PoseFrame& frame, fusion::SequenceResult& result, const fusion::EstimatorOptions& thresholds);
+
 // Frames [first, end) of a subject (clamped to what it has): sensors, poses and timestamps. A cut
 // that does not start at frame 0 starts a new sequence for `run` (first_frame), so `run` on it
 // restarts the estimator there instead of continuing the live state.
