@@ -1,5 +1,5 @@
 #pragma once
-// Private helpers shared by the io readers: little-endian loads, whole-file reads, float16/bfloat16
+// Private helpers shared by the io readers: little-endian appends, whole-file reads, float16/bfloat16
 // conversion and UTF-8 <-> code point conversion. Not part of the public API.
 #include <cstdint>
 #include <cstring>
@@ -9,21 +9,18 @@
 #include <string_view>
 #include <vector>
 
+#include "robustcap/base/little_endian.h"
+
 namespace robustcap::io::detail {
 
-// Readers assume a little-endian host: every format handled here stores little-endian data and the
-// project targets x86-64 / aarch64 little-endian machines only.
-template <typename T>
-T load_le(const std::uint8_t* p) noexcept {
-  T value;
-  std::memcpy(&value, p, sizeof(T));
-  return value;
-}
+// Every format handled here stores little-endian data (base/little_endian.h reads it on any host).
+using robustcap::load_le;
 
+// Appends `value`, little-endian.
 template <typename T>
 void store_le(std::vector<std::uint8_t>& out, T value) {
   std::uint8_t bytes[sizeof(T)];
-  std::memcpy(bytes, &value, sizeof(T));
+  robustcap::store_le(bytes, value);
   out.insert(out.end(), bytes, bytes + sizeof(T));
 }
 
