@@ -16,6 +16,7 @@
 #include "robustcap/live/server.h"
 #include "robustcap/live/simulated_rig.h"
 #include "robustcap/synth/procedural_motion.h"
+#include "synthetic_imu_rig.h"
 
 namespace robustcap::live {
 namespace {
@@ -158,6 +159,70 @@ TEST(Take, ATakeStartedMidSessionReplaysAndRunsAlone) {
   EXPECT_EQ(cut.live.frames, 60);
   EXPECT_EQ(cut.live.pose[0], take.subjects[0].live.pose[30 * body::kNumJoints]);
   EXPECT_TRUE(cut.sensors.first_frame);
+  std::filesystem::remove_all(dir);
+}
+
+TEST(Take, ACalibratedTakeOfRawInertialReadingsExportsWhatTheEstimatorSaw) {
+  const fusion::MethodWeights weights = fusion::MethodWeights::load(kWeights);
+  const body::BodyModel body = body::BodyModel::default_body();
+  std::mt19937_64 rng(21);
+  const testing::Rig rig(rng);
+  Calibration calibration;
+  calibration.model_R_inertial = rig.model_R_inertial;
+  calibration.camera_R_inertial = rig.camera_R_inertial;
+  calibration.sensor_R_bone = rig.sensor_R_bone;
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("robustcap_take_test3_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  ServerOptions so;
+  so.udp_port = so.http_port = so.unity_port = -1;
+  so.record_dir = dir.string();
+  so.quiet = true;
+  Server server(weights, body, calibration, EngineOptions{}, so);
+  server.start();
+  const std::string file = server.start_take("inertial");
+  std::vector<std::uint8_t> buf(1024);
+  for (int t = 0; t < 80; ++t) {
+    // The bones swing a little about the T-pose; every third reading misses the left forearm (held).
+    std::array<Mat3f, body::kNumImus> model_R_bone;
+    for (auto& R : model_R_bone) R = testing::jitter(rng, 10.0f);
+    Packet p;
+    p.type = PacketType::kImu;
+    p.sequence = static_cast<std::uint32_t>(t);
+    p.t_ns = 2'000'000'000 + t * 16'666'667LL;
+    p.imu.kind = ImuFrameKind::kInertial;
+    p.imu.raw = rig.frame(model_R_bone, rng, 0.5f, 0.1f);
+    if (t % 3 == 2) p.imu.raw.present[0] = false;
+    p.imu.present = p.imu.raw.present;
+    ASSERT_TRUE(server.submit(std::span(buf.data(), encode_imu_binary(p, buf)), Transport::kUdp).ok()) << "frame " << t;
+  }
+  server.stop_take();
+  server.stop();
+
+  const Recording recording = read_recording(file);
+  ASSERT_TRUE(recording.header.calibration.has_value());
+  const Take take = read_take(recording, weights, body);
+  ASSERT_EQ(take.subjects.size(), 1u);
+  const TakeSubject& s = take.subjects[0];
+  ASSERT_EQ(s.live.frames, 80);
+  ASSERT_TRUE(s.sensors.gravity.has_value());
+  EXPECT_LT((*s.sensors.gravity - calibration.gravity_camera()).norm(), 1e-6f);
+  // The sensor frames are the calibrated camera-frame readings (held where absent): the estimator
+  // over them gives the live poses bit for bit.
+  fusion::EstimatorOptions o = fusion::EstimatorOptions::live_values();
+  o.camera_gravity = *s.sensors.gravity;
+  fusion::Estimator estimator(weights, body, o);
+  fusion::SequenceResult again;
+  fusion::run_sequence(estimator, s.sensors, again);
+  for (int t = 0; t < 80; ++t)
+    for (int j = 0; j < body::kNumJoints; ++j)
+      ASSERT_EQ(again.pose[t * body::kNumJoints + j], s.live.pose[t * body::kNumJoints + j]) << "frame " << t;
+  // A held IMU repeats its last calibrated reading.
+  for (int k = 0; k < 9; ++k) EXPECT_EQ(s.sensors.imu_ori[2 * 54 + k], s.sensors.imu_ori[1 * 54 + k]);
+  const TakeSummary summary = summarize_take(file);
+  EXPECT_TRUE(summary.inertial);
+  EXPECT_TRUE(summary.calibrated);
+  EXPECT_FALSE(summary.vision);
   std::filesystem::remove_all(dir);
 }
 
