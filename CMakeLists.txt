@@ -41,6 +41,7 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
 find_package(Threads REQUIRED)
 
+include(GNUInstallDirs)
 include(RobustcapLayer)
 
 # Layers, lowest first. A layer links only the layers below it (see docs/architecture.md).
@@ -71,12 +72,20 @@ include(RobustcapLiveAssets)
 add_library(robustcap_core INTERFACE)
 target_link_libraries(robustcap_core INTERFACE robustcap::live)
 add_library(robustcap::core ALIAS robustcap_core)
+set_target_properties(robustcap_core PROPERTIES EXPORT_NAME core)
+# What embedding the estimator needs (body, nn, fusion, io, math, base): no web server, no eval.
+add_library(robustcap_estimator INTERFACE)
+target_link_libraries(robustcap_estimator INTERFACE robustcap::fusion)
+add_library(robustcap::estimator ALIAS robustcap_estimator)
+set_target_properties(robustcap_estimator PROPERTIES EXPORT_NAME estimator)
+set_target_properties(robustcap_civetweb PROPERTIES EXPORT_NAME civetweb)
 
 if(ROBUSTCAP_BUILD_TRAIN)
   add_subdirectory(src/train)
 endif()
 
 add_subdirectory(apps/robustcap)
+include(RobustcapInstall)
 
 if(ROBUSTCAP_BUILD_TESTS)
   enable_testing()

@@ -21,3 +21,9 @@ endif()
 add_test(NAME blender.ExportsStandOnTheFloorAtTheOrigin
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/blender/exports_on_floor.sh $<TARGET_FILE:robustcap> ${PROJECT_SOURCE_DIR})
 set_tests_properties(blender.ExportsStandOnTheFloorAtTheOrigin PROPERTIES SKIP_RETURN_CODE 77 LABELS integration TIMEOUT 600)
+
+# cmake --install, the tree moved: the installed demo and a consumer project (CMake package and
+# pkg-config) against it (cmake/RobustcapInstall.cmake, examples/consumer).
+add_test(NAME install.InstalledTreeRunsTheDemoAndBuildsAConsumer
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/installed_tree.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+set_tests_properties(install.InstalledTreeRunsTheDemoAndBuildsAConsumer PROPERTIES LABELS integration TIMEOUT 600)

@@ -102,7 +102,7 @@ double seconds_since(Clock::time_point start) { return std::chrono::duration<dou
 
 int run_demo(const DemoArgs& args) {
   const auto start = Clock::now();
-  const fs::path root = args.data_dir.empty() ? fs::path(ROBUSTCAP_SOURCE_DIR) : fs::path(args.data_dir);
+  const fs::path root = args.data_dir.empty() ? data_root() : fs::path(args.data_dir);
   const fs::path clip_path = resolve(root, args.clip);
   const fs::path weights_path = resolve(root, args.weights);
   if (!fs::is_regular_file(clip_path))
@@ -260,8 +260,9 @@ const CommandRegistration registration("demo", 5, [](CLI::App& app) -> RunFuncti
                  "Method weights (.safetensors or the authors' .pt), relative to the data directory unless absolute")
       ->capture_default_str();
   app.add_option("--data-dir", args->data_dir,
-                 "Directory the relative --clip and --weights paths start from (default: the source tree, " +
-                     std::string(ROBUSTCAP_SOURCE_DIR) + ")");
+                 "Directory the relative --clip and --weights paths start from (default: $ROBUSTCAP_DATA_DIR, "
+                 "else an installed share/robustcap beside the binary, else the source tree; now " +
+                     data_root().string() + ")");
   app.add_option("--seed", args->seed, "Seed of the keypoint confidences and noise; the same seed gives the same run")
       ->capture_default_str();
   app.add_option("--frames", args->frames,

@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# `cmake --install` into a temporary prefix, then the tree moved elsewhere (so nothing can point back
+# at the build or source tree): the installed `robustcap demo` finds its model and clips under the
+# moved prefix's share/robustcap and runs; examples/consumer configures with find_package(robustcap)
+# against the moved prefix, links robustcap::estimator and steps a frame with the installed model;
+# the same program builds from `pkg-config --cflags --libs --static robustcap` and prints the same.
+#
+#   tests/install/installed_tree.sh BUILD_DIR SOURCE_DIR
+set -euo pipefail
+build_dir=$1
+source_dir=$2
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+
+cmake --install "$build_dir" --prefix "$work/staged" > "$work/install.log"
+mv "$work/staged" "$work/prefix"
+prefix=$work/prefix
+for f in bin/robustcap share/robustcap/models/default.safetensors lib/cmake/robustcap/robustcapConfig.cmake \
+         lib/pkgconfig/robustcap.pc include/robustcap/fusion/estimator.h; do
+  [[ -e $prefix/$f ]] || { echo "FAIL: $f is not installed"; exit 1; }
+done
+
+# The demo from the moved tree: its data root is the prefix's share/robustcap.
+cd "$work"
+unset ROBUSTCAP_DATA_DIR
+"$prefix/bin/robustcap" demo --help | grep -q "now $prefix/share/robustcap)" ||
+  { echo "FAIL: the installed robustcap does not look for its data under $prefix/share/robustcap"; exit 1; }
+"$prefix/bin/robustcap" demo -q --frames 120 -o "$work/demo"
+[[ -s $work/demo/metrics.json && -s $work/demo/result.bvh ]] || { echo "FAIL: the installed demo wrote no results"; exit 1; }
+echo "installed demo ok"
+
+# A consumer project against the moved prefix (CMake package).
+cmake -S "$source_dir/examples/consumer" -B "$work/consumer" -DCMAKE_PREFIX_PATH="$prefix" -DCMAKE_BUILD_TYPE=Release \
+  > "$work/consumer.log" 2>&1 || { cat "$work/consumer.log"; echo "FAIL: find_package(robustcap)"; exit 1; }
+cmake --build "$work/consumer" -j2 >> "$work/consumer.log" 2>&1 || { cat "$work/consumer.log"; echo "FAIL: consumer build"; exit 1; }
+cmake_out=$("$work/consumer/consumer" "$prefix/share/robustcap/models/default.safetensors")
+echo "cmake consumer: $cmake_out"
+
+# The same program through pkg-config.
+flags=$(PKG_CONFIG_PATH="$prefix/lib/pkgconfig" pkg-config --cflags --libs --static robustcap)
+# shellcheck disable=SC2086
+c++ -O2 "$source_dir/examples/consumer/main.cpp" -o "$work/consumer_pc" $flags
+pc_out=$("$work/consumer_pc" "$prefix/share/robustcap/models/default.safetensors")
+echo "pkg-config consumer: $pc_out"
+[[ $cmake_out == "$pc_out" && $cmake_out == root* ]] || { echo "FAIL: the two consumers disagree"; exit 1; }
+echo "installed tree ok"
