@@ -32,3 +32,17 @@ endif()
 install(FILES ${PROJECT_SOURCE_DIR}/models/default.safetensors ${PROJECT_SOURCE_DIR}/models/README.md
         DESTINATION ${CMAKE_INSTALL_DATADIR}/robustcap/models)
 install(DIRECTORY ${PROJECT_SOURCE_DIR}/data/cmu DESTINATION ${CMAKE_INSTALL_DATADIR}/robustcap/data)
+
+# A Debian package of the same tree (cpack -G DEB in the build directory): /usr/bin/robustcap,
+# /usr/share/robustcap, the headers, libraries and CMake package; its run-time dependencies from
+# dpkg-shlibdeps on the binaries.
+set(CPACK_GENERATOR DEB)
+set(CPACK_PACKAGE_NAME robustcap)
+set(CPACK_PACKAGE_VERSION ${PROJECT_VERSION})
+set(CPACK_PACKAGE_CONTACT "robustcap developers <robustcap@localhost>")
+set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "Real-time human motion capture from six body-worn IMUs and one camera")
+set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
+set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
+set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
+set(CPACK_DEBIAN_PACKAGE_SECTION science)
+include(CPack)

@@ -3,7 +3,9 @@
 # at the build or source tree): the installed `robustcap demo` finds its model and clips under the
 # moved prefix's share/robustcap and runs; examples/consumer configures with find_package(robustcap)
 # against the moved prefix, links robustcap::estimator and steps a frame with the installed model;
-# the same program builds from `pkg-config --cflags --libs --static robustcap` and prints the same.
+# the same program builds from `pkg-config --cflags --libs --static robustcap` and prints the same;
+# the Debian package (cpack -G DEB) carries the dependencies dpkg-shlibdeps found, and unpacked, its
+# /usr/bin/robustcap runs --version and the demo from its /usr/share/robustcap.
 #
 #   tests/install/installed_tree.sh BUILD_DIR SOURCE_DIR
 set -euo pipefail
@@ -43,4 +45,17 @@ c++ -O2 "$source_dir/examples/consumer/main.cpp" -o "$work/consumer_pc" $flags
 pc_out=$("$work/consumer_pc" "$prefix/share/robustcap/models/default.safetensors")
 echo "pkg-config consumer: $pc_out"
 [[ $cmake_out == "$pc_out" && $cmake_out == root* ]] || { echo "FAIL: the two consumers disagree"; exit 1; }
+
+# The Debian package, unpacked (not installed into this system).
+cpack -G DEB -B "$work/deb" --config "$build_dir/CPackConfig.cmake" > "$work/cpack.log" 2>&1 ||
+  { tail -20 "$work/cpack.log"; echo "FAIL: cpack -G DEB"; exit 1; }
+deb=$(ls "$work"/deb/robustcap_*.deb)
+dpkg-deb -I "$deb" | grep -E "^ (Package|Version|Depends):"
+dpkg-deb -I "$deb" | grep -q "^ Depends: .*libzip" || { echo "FAIL: $deb declares no dependencies"; exit 1; }
+dpkg-deb -x "$deb" "$work/root"
+version=$("$work/root/usr/bin/robustcap" --version)
+[[ $version == "robustcap "* ]] || { echo "FAIL: robustcap --version from the package: $version"; exit 1; }
+"$work/root/usr/bin/robustcap" demo -q --frames 60 -o "$work/deb-demo"
+[[ -s $work/deb-demo/metrics.json ]] || { echo "FAIL: the packaged demo wrote no results"; exit 1; }
+echo "debian package ok: $version"
 echo "installed tree ok"
