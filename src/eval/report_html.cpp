@@ -7,13 +7,11 @@
 #include "robustcap/base/error.h"
 #include "robustcap/body/skeleton.h"
 #include "robustcap/eval/report.h"
+#include "web/three_module.h"
 
 
 namespace robustcap::eval {
-namespace assets {
-extern const unsigned char kThreeModuleJs[];
-extern const std::size_t kThreeModuleJs_size;
-}  // namespace assets
+namespace assets = web::assets;
 
 namespace {
 

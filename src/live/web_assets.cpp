@@ -11,10 +11,8 @@
 
 #include <nlohmann/json.hpp>
 
-namespace robustcap::eval::assets {
-extern const unsigned char kThreeModuleJs[];
-extern const std::size_t kThreeModuleJs_size;
-}  // namespace robustcap::eval::assets
+#include "web/three_module.h"
+
 
 namespace robustcap::live::assets {
 extern const unsigned char kViewerHtml[];
@@ -83,7 +81,7 @@ std::filesystem::path mediapipe_pose_dir() {
 const WebAsset* find_web_asset(std::string_view uri, const body::BodyModel& body) {
   static const WebAsset viewer{"text/html; charset=utf-8", assets::kViewerHtml, assets::kViewerHtml_size};
   static const WebAsset capture{"text/html; charset=utf-8", assets::kCaptureHtml, assets::kCaptureHtml_size};
-  static const WebAsset three{"text/javascript", eval::assets::kThreeModuleJs, eval::assets::kThreeModuleJs_size};
+  static const WebAsset three{"text/javascript", web::assets::kThreeModuleJs, web::assets::kThreeModuleJs_size};
   // The skeleton the viewer animates: built on first request (not on the per-frame path).
   static std::once_flag once;
   static std::string body_json;

@@ -1,6 +1,6 @@
 #pragma once
 // The browser assets `robustcap serve` carries: the viewer and capture pages and three.js (embedded
-// at build time by cmake/EmbedFile.cmake; three.js is the eval layer's copy, shared), /body.json, and
+// at build time by cmake/EmbedFile.cmake; three.js from robustcap_web, src/web/three_module.h), /body.json, and
 // MediaPipe Pose under /mediapipe/pose/ (read from disk on first request, see mediapipe_pose_dir).
 #include <cstddef>
 #include <filesystem>
