@@ -254,17 +254,22 @@ std::int64_t check_motion(const Impl& s, const Lists& lists, std::size_t i) {
   return T;
 }
 
+// The motion, IMU and camera lists of a layout, under its key names.
+void bind_lists(Impl& s, const Lists& lists, const Keys& keys, std::string_view layout) {
+  s.keys = keys;
+  s.pose = &lists.get(keys.pose, layout);
+  s.tran = &lists.get(keys.tran, layout);
+  s.ori = &lists.get(keys.ori, layout);
+  s.acc = &lists.get(keys.acc, layout);
+  s.cam_k = &lists.get("cam_K", layout);
+  s.cam_t = &lists.get("cam_T", layout);
+}
+
 // The authors' AIST++ and TotalCapture files (preprocess_aist, preprocess_my_totalcapture): world frame,
 // V views per sequence.
 void read_authors_multiview(Impl& s, const Lists& lists, const std::vector<std::string>& not_aligned) {
   constexpr std::string_view kLayout = "the authors' layout";
-  s.keys = kWorldKeys;
-  s.pose = &lists.get("pose", kLayout);
-  s.tran = &lists.get("tran", kLayout);
-  s.ori = &lists.get("imu_ori", kLayout);
-  s.acc = &lists.get("imu_acc", kLayout);
-  s.cam_k = &lists.get("cam_K", kLayout);
-  s.cam_t = &lists.get("cam_T", kLayout);
+  bind_lists(s, lists, kWorldKeys, kLayout);
   s.kp = &lists.get("joint2d_mp", kLayout);
   s.kp_key = "joint2d_mp";
   s.kp_normalised = s.protocol.normalised_keypoints;  // MediaPipe's normalised (x, y)
@@ -367,14 +372,8 @@ void read_authors_multiview(Impl& s, const Lists& lists, const std::vector<std::
 // the camera frame, pixel keypoints, one extrinsic per frame.
 void read_authors_3dpw(Impl& s, const Lists& lists) {
   constexpr std::string_view kLayout = "the authors' 3DPW layout";
-  s.keys = k3dpwKeys;
+  bind_lists(s, lists, k3dpwKeys, kLayout);
   s.camera_frame = true;
-  s.pose = &lists.get("posec", kLayout);
-  s.tran = &lists.get("tranc", kLayout);
-  s.ori = &lists.get("imu_oric", kLayout);
-  s.acc = &lists.get("imu_accc", kLayout);
-  s.cam_k = &lists.get("cam_K", kLayout);
-  s.cam_t = &lists.get("cam_T", kLayout);
   s.kp = &lists.get("joint2d_mp", kLayout);
   s.kp_key = "joint2d_mp";
   s.kp_normalised = s.protocol.normalised_keypoints;  // pixels (run_3dpw_detector maps them back to the image)
@@ -422,14 +421,8 @@ void read_authors_3dpw(Impl& s, const Lists& lists) {
 // robustcap's flattened layout: one camera-frame entry per (sequence, view).
 void read_robustcap(Impl& s, const Lists& lists, const std::vector<std::string>& not_aligned) {
   constexpr std::string_view kLayout = "robustcap's layout or the authors'";
-  s.keys = kWorldKeys;
+  bind_lists(s, lists, kWorldKeys, kLayout);
   s.camera_frame = true;
-  s.pose = &lists.get("pose", kLayout);
-  s.tran = &lists.get("tran", kLayout);
-  s.ori = &lists.get("imu_ori", kLayout);
-  s.acc = &lists.get("imu_acc", kLayout);
-  s.cam_k = &lists.get("cam_K", kLayout);
-  s.cam_t = &lists.get("cam_T", kLayout);
   const io::PyList* kp_pixels = lists.find("kp2d");
   const io::PyList* kp_normalised = lists.find("joint2d_mp");
   if (!kp_pixels && !kp_normalised)
