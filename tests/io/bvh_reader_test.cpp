@@ -121,7 +121,7 @@ INSTANTIATE_TEST_SUITE_P(
         BrokenCase{"truncated_hierarchy.bvh", ErrorKind::kFormat, "truncated_hierarchy.bvh:", "truncated"}));
 
 // Files that are off in a way whose intent is clear are read as the data says, with a warning that
-// names the file and line (data/motion/quirks/README.md).
+// names the file and line (tests/data/motion/quirks/README.md).
 struct QuirkCase {
   const char* file;
   int frames;
