@@ -53,7 +53,11 @@ robustcap_add_layer(motion DEPS body)
 robustcap_add_layer(synth DEPS motion)
 robustcap_add_layer(nn DEPS io)
 robustcap_add_layer(fusion DEPS nn body)
-robustcap_add_layer(eval DEPS fusion synth)
+# The offline refinement (spec §8) on Ceres (Debian libceres-dev): its own layer, so the estimator
+# target stays free of the solver.
+find_package(Ceres 2 REQUIRED)
+robustcap_add_layer(refine DEPS fusion PRIVATE_DEPS Ceres::ceres)
+robustcap_add_layer(eval DEPS fusion synth refine)
 # HTTP and WebSocket of `robustcap serve` (Debian libcivetweb-dev). Debian's civetweb CMake config
 # names a /usr/bin/civetweb the package does not ship, so the library is found directly.
 find_path(CIVETWEB_INCLUDE_DIR civetweb.h REQUIRED)
@@ -86,6 +90,24 @@ endif()
 
 add_subdirectory(apps/robustcap)
 include(RobustcapInstall)
+
+# The Python module (python/, pybind11), for Debian's /usr/bin/python3 (the one with numpy) unless
+# -DPython_EXECUTABLE says otherwise; built only where pybind11 and the interpreter's headers are.
+option(ROBUSTCAP_BUILD_PYTHON "Build the robustcap Python module (pybind11)" ON)
+if(ROBUSTCAP_BUILD_PYTHON AND NOT ROBUSTCAP_FUZZ)
+  if(NOT DEFINED Python_EXECUTABLE AND EXISTS /usr/bin/python3)
+    set(Python_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "Interpreter the Python module is built for")
+  endif()
+  find_package(Python 3.8 COMPONENTS Interpreter Development.Module)
+  if(Python_FOUND)
+    find_package(pybind11 2.6 CONFIG QUIET)
+  endif()
+  if(Python_FOUND AND pybind11_FOUND)
+    add_subdirectory(python)
+  else()
+    message(STATUS "robustcap: pybind11 or the Python headers not found; the Python module is not built")
+  endif()
+endif()
 
 if(ROBUSTCAP_BUILD_TESTS)
   enable_testing()

@@ -17,12 +17,14 @@ set(robustcap_fuzz_torch_checkpoint_seeds ${data}/io/torch/state_dict.pt ${data}
     ${data}/io/torch/nested.pt ${data}/io/torch/cuda.pt ${data}/io/torch/params.pt)
 set(robustcap_fuzz_bvh_seeds ${data}/motion/tiny.bvh ${data}/motion/tiny_crlf.bvh ${data}/motion/quirks/last_line_cut.bvh
     ${data}/motion/quirks/frame_count_more.bvh ${data}/motion/quirks/tabs_crlf_latin1.bvh)
+set(robustcap_fuzz_numpy_pickle_seeds ${data}/refine/gmm_py2.pkl ${data}/refine/gmm_py3_p2.pkl
+    ${data}/refine/gmm_p4.pkl ${data}/refine/gmm_p5.pkl)
 set(robustcap_fuzz_asf_amc_seeds ${data}/motion/tiny.asf ${data}/motion/tiny.amc
     ${data}/motion/broken/asf_limits_before_dof.asf)
 
 set(ROBUSTCAP_FUZZ_MUTATIONS 20000 CACHE STRING "Mutations per CTest fuzz run (without libFuzzer)")
 
-foreach(name packet npy npz recording take safetensors torch_checkpoint bvh asf_amc)
+foreach(name packet npy npz recording take safetensors torch_checkpoint numpy_pickle bvh asf_amc)
   set(target fuzz_${name})
   add_executable(${target} ${name}_fuzz.cpp)
   target_include_directories(${target} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

@@ -17,6 +17,7 @@ packages=(
   assimp-utils blender liblo-tools
   nodejs
   clang libclang-rt-14-dev
+  libceres-dev pybind11-dev python3-pytest
 )
 
 missing=()

@@ -10,6 +10,7 @@ robustcap_add_test_suite(motion LABELS unit)
 robustcap_add_test_suite(synth LABELS unit)
 robustcap_add_test_suite(nn    LABELS unit)
 robustcap_add_test_suite(fusion LABELS integration)
+robustcap_add_test_suite(refine LABELS unit DEPS Ceres::ceres robustcap::synth)
 robustcap_add_test_suite(eval  LABELS unit)
 robustcap_add_test_suite(live  LABELS integration)
 robustcap_add_test_suite(cli   LABELS integration DEPS robustcap::core)
@@ -27,3 +28,13 @@ set_tests_properties(blender.ExportsStandOnTheFloorAtTheOrigin PROPERTIES SKIP_R
 add_test(NAME install.InstalledTreeRunsTheDemoAndBuildsAConsumer
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/installed_tree.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
 set_tests_properties(install.InstalledTreeRunsTheDemoAndBuildsAConsumer PROPERTIES LABELS integration TIMEOUT 600)
+
+# Every "spec §N" has a heading §N in docs/method.md and every *.md path named in the sources and
+# docs exists (tests/docs/check_references.py); the second removes a cited heading in memory, feeds
+# a comment naming a missing doc, and expects the checker to report both as file:line.
+add_test(NAME docs.EveryReferenceResolves
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/docs/check_references.py --root ${PROJECT_SOURCE_DIR})
+add_test(NAME docs.CheckerCatchesAMissingHeading
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/docs/check_references.py --root ${PROJECT_SOURCE_DIR}
+                 --self-test)
+set_tests_properties(docs.EveryReferenceResolves docs.CheckerCatchesAMissingHeading PROPERTIES LABELS unit TIMEOUT 60)

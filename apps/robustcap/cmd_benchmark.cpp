@@ -8,12 +8,15 @@
 #include <cstdio>
 #include <filesystem>
 #include <memory>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
 #include <vector>
 
 #include "command_registry.h"
+#include "motion_files.h"
+#include "refine_options.h"
 #include "default_model.h"
 #include "progress_bar.h"
 #include "robustcap/base/error.h"
@@ -46,16 +49,10 @@ struct BenchmarkArgs {
   std::string output;
   bool markdown = false;
   bool quiet = false;
+  std::string refine;          // conditions to refine after the online pass
+  bool refine_both = false;    // both IMU-term variants
+  RefineArgs refine_args;
 };
-
-std::vector<std::string> split_commas(const std::string& text) {
-  std::vector<std::string> out;
-  std::stringstream ss(text);
-  std::string part;
-  while (std::getline(ss, part, ','))
-    if (!part.empty()) out.push_back(part);
-  return out;
-}
 
 std::string lower_extension(const fs::path& p) {
   std::string ext = p.extension().string();
@@ -98,6 +95,18 @@ int run_benchmark(const BenchmarkArgs& args) {
   options.vision = split_commas(args.vision);
   options.imu_only = !args.no_imu_only;
   options.threads = args.threads;
+  options.refine = split_commas(args.refine);
+  options.refine_original_too = args.refine_both;
+  std::optional<refine::PosePrior> prior;
+  if (!options.refine.empty()) {
+    options.refine_options = refine_options(args.refine_args);
+    if (args.refine_args.original && !args.refine_both) {
+      throw Error(ErrorKind::kUsage, "benchmark: --refine-original applies to `refine`; here use --refine-both to add the "
+                                     "original objective's runs");
+    }
+    prior.emplace(refine::load_pose_prior(args.refine_args.prior));
+    options.prior = &*prior;
+  }
   options.validate();
 
   const body::BodyModel body = body::BodyModel::default_body();
@@ -188,6 +197,12 @@ const CommandRegistration registration("benchmark", 62, [](CLI::App& app) -> Run
   app.add_option("-o,--output", args->output, "folder to write benchmark.json (every run) and benchmark.md into");
   app.add_flag("--markdown", args->markdown, "print the tables as Markdown (as in the model card)");
   app.add_flag("-q,--quiet", args->quiet, "no progress or skip lines (the tables are still printed)");
+  app.add_option("--refine", args->refine,
+                 "conditions to refine offline after the online pass (spec 8, docs/refinement.md), comma-separated, "
+                 "e.g. imu_only,none,light: each adds a row '<condition>+refine'");
+  app.add_flag("--refine-both", args->refine_both,
+               "also refine with the original objective (IMU term without gradient): rows '<condition>+refine-original'");
+  add_refine_options(app, args->refine_args, /*with_K=*/false);
   return [args] { return run_benchmark(*args); };
 });
 

@@ -1,5 +1,4 @@
 // robustcap dataset build: training shards (docs/shards.md) from a folder tree of motion files.
-#include <fnmatch.h>
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -11,6 +10,7 @@
 #include <vector>
 
 #include "command_registry.h"
+#include "motion_files.h"
 #include "progress_bar.h"
 #include "robustcap/base/error.h"
 #include "robustcap/body/body_model.h"
@@ -41,21 +41,6 @@ struct DatasetArgs {
   bool quiet = false;
 };
 
-bool is_motion_file(const fs::path& p) {
-  std::string ext = p.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-  return ext == ".bvh" || ext == ".amc" || ext == ".npz";
-}
-
-std::vector<std::string> split_commas(const std::string& text) {
-  std::vector<std::string> out;
-  std::stringstream ss(text);
-  std::string part;
-  while (std::getline(ss, part, ','))
-    if (!part.empty()) out.push_back(part);
-  return out;
-}
-
 double peak_memory_mb() {
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
@@ -64,26 +49,8 @@ double peak_memory_mb() {
 
 int run_build(const DatasetArgs& args) {
   const auto start = std::chrono::steady_clock::now();
-  const fs::path input(args.input);
-  if (!fs::is_directory(input)) {
-    throw Error(ErrorKind::kIo, args.input + ": expected a folder of motion files, got " +
-                                    (fs::exists(input) ? "a file" : "nothing (it does not exist)"));
-  }
-  const std::vector<std::string> excluded = split_commas(args.exclude);
-  std::vector<fs::path> files;
   int excluded_count = 0;
-  for (const auto& entry : fs::recursive_directory_iterator(input, fs::directory_options::follow_directory_symlink)) {
-    if (!entry.is_regular_file() || !is_motion_file(entry.path())) continue;
-    const std::string stem = entry.path().stem().string();
-    if (std::any_of(excluded.begin(), excluded.end(),
-                    [&](const std::string& pattern) { return fnmatch(pattern.c_str(), stem.c_str(), 0) == 0; })) {
-      ++excluded_count;
-      continue;
-    }
-    files.push_back(entry.path());
-  }
-  std::sort(files.begin(), files.end());  // the shards must not depend on directory order
-  if (files.empty()) throw Error(ErrorKind::kMissing, args.input + ": expected .bvh, .amc or .npz motion files, got none");
+  const std::vector<fs::path> files = list_motion_files(args.input, args.exclude, &excluded_count);
 
   synth::ShardOptions options;
   options.clip_frames = args.clip;

@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <memory>
+#include <optional>
 #include <random>
 #include <string>
 #include <vector>
@@ -17,6 +18,7 @@
 #include "command_registry.h"
 #include "default_model.h"
 #include "origin_option.h"
+#include "refine_options.h"
 #include "robustcap/base/error.h"
 #include "robustcap/body/body_model.h"
 #include "robustcap/eval/metrics.h"
@@ -53,6 +55,8 @@ struct DemoArgs {
   int frames = 0;
   std::string origin;
   bool quiet = false;
+  bool refine = false;
+  RefineArgs refine_args;
 };
 
 // Bundled files are found from the source tree (or --data-dir), so the demo works from any
@@ -114,6 +118,9 @@ int run_demo(const DemoArgs& args) {
 
   const body::BodyModel body = body::BodyModel::default_body();
   const fusion::MethodWeights weights = fusion::MethodWeights::load(weights_path);
+  const refine::RefineOptions refine_options = args.refine ? cli::refine_options(args.refine_args) : refine::RefineOptions{};
+  const std::optional<refine::PosePrior> prior =
+      args.refine ? std::optional(refine::load_pose_prior(args.refine_args.prior)) : std::nullopt;
 
   // The clip at the networks' rate, optionally cut short.
   motion::Motion clip = motion::load_motion(clip_path, body);
@@ -173,6 +180,21 @@ int run_demo(const DemoArgs& args) {
       std::printf("demo: IMU only %d frames, %.3f ms/frame\n", imu_only.frames, 1e3 * seconds_since(t0) / imu_only.frames);
   }
 
+  // The offline refinement of the fused run (spec §8), with the synthetic camera's K.
+  fusion::SequenceResult refined;
+  refine::RefineReport refine_report;
+  if (args.refine) {
+    refine::RefineInputs inputs;
+    inputs.source = recording.source;
+    inputs.frames = recording.frames;
+    inputs.kp2d = recording.kp2d;
+    inputs.imu_ori = recording.imu_ori;
+    inputs.K = camera.K.cast<double>();
+    refined = refine_with_progress(body, *prior, inputs, fused, refine_options, refine_report, !args.quiet);
+    if (!args.quiet)
+      std::printf("demo: refined  %d frames, %.2f ms/frame\n", refined.frames, 1e3 * refine_report.seconds / refined.frames);
+  }
+
   // Metrics of both against the truth, on the 24 joints of the built-in body.
   const eval::MetricsModel model(body);
   const eval::TruthSequence truth = truth_of(sensors);
@@ -183,14 +205,27 @@ int run_demo(const DemoArgs& args) {
   reports.push_back(eval::evaluate_result(model, "fusion", fused, truth, evaluation));
   evaluation.result_name = "imu_only";
   reports.push_back(eval::evaluate_result(model, "imu_only", imu_only, truth, evaluation));
+  std::vector<eval::SequenceReport> table = reports;  // the printed table: refined as its own row
+  if (args.refine) {
+    evaluation.result_name = "fusion_refined";
+    eval::SequenceReport r = eval::evaluate_result(model, "fusion_refined", refined, truth, evaluation);
+    reports[0].refined_metrics = r.metrics;
+    reports[0].refined_joints = r.predicted_joints;
+    table.insert(table.begin() + 1, std::move(r));
+  }
 
   fusion::write_result_file(out / "result.npz", fused);
   fusion::write_result_file(out / "result_imu_only.npz", imu_only);
   const eval::ResultMotionOptions frame{.origin = output_origin(args.origin), .camera_gravity = options.camera_gravity};
   motion::save_motion(out / "result.bvh", eval::result_to_motion(fused, body, frame), body);
-  nlohmann::json metrics = eval::report_to_json(reports, nullptr);
-  for (std::size_t i = 0; i < reports.size(); ++i) {
-    const auto counts = (i == 0 ? fused : imu_only).regime_counts();
+  if (args.refine) {
+    fusion::write_result_file(out / "result_refined.npz", refined);
+    motion::save_motion(out / "result_refined.bvh", eval::result_to_motion(refined, body, frame), body);
+  }
+  nlohmann::json metrics = eval::report_to_json(table, nullptr);
+  for (std::size_t i = 0; i < table.size(); ++i) {
+    const fusion::SequenceResult& result = table[i].name == "imu_only" ? imu_only : table[i].name == "fusion" ? fused : refined;
+    const auto counts = result.regime_counts();
     metrics["sequences"][i]["regime_frames"] = {{"high", counts[static_cast<int>(fusion::ConfidenceRegime::kHigh)]},
                                                 {"lerp", counts[static_cast<int>(fusion::ConfidenceRegime::kLerp)]},
                                                 {"low", counts[static_cast<int>(fusion::ConfidenceRegime::kLow)]}};
@@ -214,6 +249,8 @@ int run_demo(const DemoArgs& args) {
     report_options.title = "robustcap demo";
     report_options.notes = {what, "vision failures: " + episode_text,
                             "fusion: camera + IMUs; imu_only: the same run with every keypoint confidence 0"};
+    if (args.refine)
+      report_options.notes.push_back("fusion refined: the fusion run after the offline refinement (spec 8), in green");
     eval::write_text_file(out / "report.html", eval::render_html_report(reports, nullptr, report_options));
     wrote_report = true;
   }
@@ -221,13 +258,16 @@ int run_demo(const DemoArgs& args) {
   if (!args.quiet) {
     std::printf("\ndemo: %s\n", what.c_str());
     std::printf("demo: vision failures: %s\n\n", episode_text.c_str());
-    std::fputs(eval::format_metrics_table(reports, nullptr).c_str(), stdout);
+    std::fputs(eval::format_metrics_table(table, nullptr).c_str(), stdout);
+    if (args.refine) std::printf("\nrefinement (spec 8), cost per term:\n%s", format_refine_report(refine_report).c_str());
     std::printf("\nconfidence regimes (spec 5.4 steps 5-6):\n");
     print_regimes("fusion", fused);
     print_regimes("imu_only", imu_only);
     std::printf("\ndemo: wrote to %s:\n", fs::absolute(out).lexically_normal().string().c_str());
     std::printf("  result.npz           fused motion (pose [T,24,3,3], tran [T,3], confidence [T], contact [T,2])\n");
     std::printf("  result_imu_only.npz  the same without vision\n");
+    if (args.refine)
+      std::printf("  result_refined.npz   the fused motion after the offline refinement; result_refined.bvh as BVH\n");
     std::printf("  result.bvh           fused motion as a 24-joint BVH, Y-up, on the floor at the origin (opens in Blender)\n");
     std::printf("  sensors.npz          the synthesised sensor file with the truth (robustcap run / eval read it)\n");
     if (wrote_report)
@@ -270,6 +310,10 @@ const CommandRegistration registration("demo", 5, [](CLI::App& app) -> RunFuncti
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   add_origin_option(app, args->origin);
+  app.add_flag("--refine", args->refine,
+               "Also refine the fused run offline (spec 8, docs/refinement.md): result_refined.npz/.bvh, a row in the "
+               "table and the refined skeleton and error curve in the report");
+  add_refine_options(app, args->refine_args, /*with_K=*/false);
   app.add_flag("-q,--quiet", args->quiet, "Print nothing on success");
   return [args] { return run_demo(*args); };
 });

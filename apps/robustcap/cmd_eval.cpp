@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "command_registry.h"
+#include "refine_options.h"
 #include "robustcap/base/error.h"
 #include "robustcap/body/body_model.h"
 #include "robustcap/eval/dataset.h"
@@ -36,6 +37,8 @@ struct EvalArgs {
   std::string data;
   std::string weights;
   bool no_translation = false;
+  bool refine = false;
+  RefineArgs refine_args;
 };
 
 // A float32 [T, dims...] array by name, any numeric dtype accepted and converted.
@@ -140,10 +143,28 @@ void write_outputs(const EvalArgs& args, const std::vector<eval::SequenceReport>
   const eval::SequenceMetrics mean = eval::mean_over_sequences(all);
   const eval::SequenceMetrics* mean_ptr = reports.size() > 1 ? &mean : nullptr;
   std::fputs(eval::format_metrics_table(reports, mean_ptr).c_str(), stdout);
+  // The refined runs (eval --dataset --refine) as a table of their own, same sequences and order.
+  std::vector<eval::SequenceReport> refined;
+  std::vector<eval::SequenceMetrics> refined_all;
+  for (const auto& r : reports) {
+    if (!r.refined_metrics) continue;
+    eval::SequenceReport copy;
+    copy.name = r.name + " refined";
+    copy.metrics = *r.refined_metrics;
+    copy.fps = r.fps;
+    refined.push_back(std::move(copy));
+    refined_all.push_back(*r.refined_metrics);
+  }
+  const eval::SequenceMetrics refined_mean = refined.empty() ? eval::SequenceMetrics{} : eval::mean_over_sequences(refined_all);
+  if (!refined.empty()) {
+    std::printf("\nafter the offline refinement (spec 8):\n");
+    std::fputs(eval::format_metrics_table(refined, refined.size() > 1 ? &refined_mean : nullptr).c_str(), stdout);
+  }
   for (const auto& note : notes) std::printf("note: %s\n", note.c_str());
 
   if (!args.json.empty()) {
     nlohmann::json j = eval::report_to_json(reports, &mean);
+    if (!refined.empty()) j["refined"] = eval::report_to_json(refined, &refined_mean);
     j["notes"] = notes;
     eval::write_text_file(args.json, j.dump(1) + "\n");
   }
@@ -179,6 +200,8 @@ int run(const EvalArgs& args) {
 
   std::vector<eval::SequenceReport> reports;
   std::vector<std::string> notes;
+  if (args.refine && args.dataset.empty())
+    throw Error(ErrorKind::kUsage, "--refine needs --dataset (refine one result with `robustcap refine`)");
   if (!args.dataset.empty()) {
     if (!args.input.empty() || !args.truth.empty())
       throw Error(ErrorKind::kUsage, "--dataset runs the estimator itself: give --data and --weights, not RESULT/--truth");
@@ -186,6 +209,12 @@ int run(const EvalArgs& args) {
       throw Error(ErrorKind::kUsage, "--dataset needs --data DIR (holding test.pt, or test_occ.pt for 3dpw-occ) and --weights W");
     eval::DatasetOptions options;
     options.dataset = eval::parse_dataset_name(args.dataset);
+    std::optional<refine::PosePrior> prior;
+    if (args.refine) {
+      options.refine = refine_options(args.refine_args);
+      prior = refine::load_pose_prior(args.refine_args.prior);
+      options.prior = &*prior;
+    }
     const eval::DatasetRun run = eval::run_dataset_protocol(args.data, args.weights, *model, options);
     reports = run.sequences;
     notes = run.notes;
@@ -234,7 +263,7 @@ const CommandRegistration registration("eval", 40, [](CLI::App& app) -> RunFunct
   app.add_option("--svg-dir", args->svg_dir, "Write the report's plots as standalone .svg files into this directory");
   app.add_flag("--no-translation", args->no_translation, "Do not evaluate the root translation error (moving camera)");
   app.add_option("--dataset", args->dataset,
-                 "Run the authors' protocol (spec 9.1-9.2, online pass only) on a preprocessed test set: "
+                 "Run the authors' protocol (spec 9.1-9.2; with --refine also the offline refinement) on a preprocessed test set: "
                  "totalcapture, aist, 3dpw or 3dpw-occ; the authors' files as their preprocess.py writes them, or "
                  "robustcap's layout (docs/evaluation.md)");
   app.add_option("--data", args->data,
@@ -242,6 +271,10 @@ const CommandRegistration registration("eval", 40, [](CLI::App& app) -> RunFunct
       ->check(CLI::ExistingDirectory);
   app.add_option("--weights", args->weights, "With --dataset: method weights (.pt or .safetensors)")
       ->check(CLI::ExistingFile);
+  app.add_flag("--refine", args->refine,
+               "With --dataset: also run the offline refinement (spec 8, the authors' run_smplify=True) after the online "
+               "pass, with each view's K; a second table, the refined skeleton and error curve in --report");
+  add_refine_options(app, args->refine_args, /*with_K=*/false);
   return [args] { return run(*args); };
 });
 

@@ -1,12 +1,15 @@
 // robustcap run: the online estimator over a recorded sensor file (docs/architecture.md contracts).
 #include <chrono>
 #include <cstdio>
+#include <algorithm>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "command_registry.h"
 #include "default_model.h"
 #include "origin_option.h"
+#include "refine_options.h"
 #include "robustcap/body/body_model.h"
 #include "robustcap/eval/result_motion.h"
 #include "robustcap/fusion/estimator.h"
@@ -31,11 +34,21 @@ struct RunArgs {
   bool no_floor = false;
   bool no_vision = false;
   bool quiet = false;
+  bool refine = false;
+  std::string online_output;
+  RefineArgs refine_args;
 };
 
 int run(const RunArgs& args) {
-  fusion::SensorRecording recording = fusion::read_sensor_recording(args.sensors);
+  const io::NpzFile sensor_file = io::read_npz(args.sensors);
+  fusion::SensorRecording recording = fusion::read_sensor_recording(sensor_file);
   if (args.no_vision) fusion::disable_vision(recording);
+  // Everything --refine needs is checked before the online pass runs.
+  const refine::RefineOptions refine_options = args.refine ? cli::refine_options(args.refine_args) : refine::RefineOptions{};
+  const std::optional<refine::RefineInputs> refine_inputs =
+      args.refine ? std::optional(cli::refine_inputs(args.refine_args, sensor_file, recording)) : std::nullopt;
+  const std::optional<refine::PosePrior> prior =
+      args.refine ? std::optional(refine::load_pose_prior(args.refine_args.prior)) : std::nullopt;
 
   fusion::EstimatorOptions options = args.live ? fusion::EstimatorOptions::live_values() : fusion::EstimatorOptions{};
   options.use_reprojection = args.reproj;
@@ -58,6 +71,11 @@ int run(const RunArgs& args) {
   fusion::run_sequence(estimator, recording, result, progress);
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 
+  refine::RefineReport report;
+  if (args.refine) {
+    if (!args.online_output.empty()) fusion::write_result_file(args.online_output, result);
+    result = refine_with_progress(body, *prior, *refine_inputs, result, refine_options, report, !args.quiet);
+  }
   fusion::write_result_file(args.output, result);
   if (!args.bvh.empty()) {
     const eval::ResultMotionOptions frame{.origin = output_origin(args.origin), .camera_gravity = options.camera_gravity};
@@ -66,6 +84,9 @@ int run(const RunArgs& args) {
   if (!args.quiet)
     std::printf("run: %d frames -> %s (%.3f ms/frame, weights %s, body %s)\n", T, args.output.c_str(),
                 1e3 * seconds / T, args.weights.c_str(), args.body.empty() ? "built-in" : args.body.c_str());
+  if (!args.quiet && args.refine)
+    std::printf("run: refined (%.2f ms/frame, IMU term %s)\n%s", 1e3 * report.seconds / std::max(1, T),
+                args.refine_args.original ? "original" : "rotation distance", format_refine_report(report).c_str());
   return 0;
 }
 
@@ -96,6 +117,12 @@ const CommandRegistration registration("run", 20, [](CLI::App& app) -> RunFuncti
   app.add_flag("--no-floor", args->no_floor, "Disable the flat-floor correction (e.g. for a moving camera)");
   app.add_flag("--no-vision", args->no_vision,
                "Treat every keypoint confidence as 0: the IMU-only path (for comparison)");
+  CLI::Option* refine_flag = app.add_flag("--refine", args->refine,
+               "Refine the online result offline (spec 8, docs/refinement.md) before writing it: -o and --bvh then "
+               "hold the refined motion");
+  app.add_option("--online", args->online_output, "With --refine: also write the online (unrefined) result here")
+      ->needs(refine_flag);
+  add_refine_options(app, args->refine_args);
   app.add_flag("-q,--quiet", args->quiet, "No progress or summary lines");
   return [args] { return run(*args); };
 });

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -14,6 +15,7 @@
 #include "command_registry.h"
 #include "default_model.h"
 #include "origin_option.h"
+#include "refine_options.h"
 #include "robustcap/base/error.h"
 #include "robustcap/body/body_model.h"
 #include "robustcap/eval/result_motion.h"
@@ -30,6 +32,8 @@ struct ExportArgs {
   std::string take, output, weights, body, origin;
   double from_s = 0, to_s = -1;
   bool quiet = false;
+  bool refine = false;
+  RefineArgs refine_args;
 };
 
 struct ListArgs {
@@ -67,6 +71,8 @@ int run_export(const ExportArgs& a) {
                  recording.header.weights.c_str(), weights_name.c_str());
   const fusion::MethodWeights weights = fusion::MethodWeights::load(a.weights);
   const body::BodyModel body = a.body.empty() ? body::BodyModel::default_body() : body::BodyModel::load_smpl_npz(a.body);
+  const refine::RefineOptions refine_options = a.refine ? cli::refine_options(a.refine_args) : refine::RefineOptions{};
+  const std::optional<refine::PosePrior> prior = a.refine ? std::optional(refine::load_pose_prior(a.refine_args.prior)) : std::nullopt;
   const live::Take take = live::read_take(recording, weights, body);
   if (take.subjects.empty()) throw Error(ErrorKind::kValue, a.take + ": expected a take with poses, got none");
   fs::create_directories(a.output);
@@ -84,7 +90,10 @@ int run_export(const ExportArgs& a) {
                                          std::to_string(whole.live.frames / fusion::kNetworkFps) + " s), none in the cut");
     const std::string stem = take.subjects.size() == 1 ? name : name + "-s" + std::to_string(s.subject);
     const fs::path base = fs::path(a.output) / stem;
-    io::write_npz(base.string() + ".sensors.npz", sensor_npz(take, s));
+    // Named as the file it becomes, so that messages (a missing K for --refine) name it.
+    io::NpzFile sensor_file(base.string() + ".sensors.npz");
+    for (const auto& [key, array] : sensor_npz(take, s).entries()) sensor_file.set(key, array);
+    io::write_npz(base.string() + ".sensors.npz", sensor_file);
     fusion::write_result_file(base.string() + ".result.npz", s.live);
     eval::ResultMotionOptions placement;
     placement.origin = output_origin(a.origin);
@@ -92,12 +101,24 @@ int run_export(const ExportArgs& a) {
     const motion::Motion m = eval::result_to_motion(s.live, body, placement);
     motion::save_motion(base.string() + ".bvh", m, body);
     motion::save_motion(base.string() + ".amass.npz", m, body);
+    std::vector<const char*> written = {".sensors.npz", ".result.npz", ".bvh", ".amass.npz"};
+    refine::RefineReport report;
+    if (a.refine) {
+      // The refined motion beside the live one, placed the same way (its own first frame at the origin).
+      const refine::RefineInputs inputs = refine_inputs(a.refine_args, sensor_file, s.sensors);
+      const fusion::SequenceResult refined = refine_with_progress(body, *prior, inputs, s.live, refine_options, report, !a.quiet);
+      fusion::write_result_file(base.string() + ".refined.result.npz", refined);
+      const motion::Motion r = eval::result_to_motion(refined, body, placement);
+      motion::save_motion(base.string() + ".refined.bvh", r, body);
+      motion::save_motion(base.string() + ".refined.amass.npz", r, body);
+      written.insert(written.end(), {".refined.result.npz", ".refined.bvh", ".refined.amass.npz"});
+    }
     if (!a.quiet) {
       std::printf("  subject %d: %d frames (%.2f s from %.2f s)%s\n", s.subject, s.live.frames,
                   s.live.frames / fusion::kNetworkFps, std::min(first, whole.live.frames) / fusion::kNetworkFps,
                   s.gravity_changed ? ", gravity changed mid-take: the sensor file holds the first" : "");
-      for (const char* ext : {".sensors.npz", ".result.npz", ".bvh", ".amass.npz"})
-        std::printf("    %s%s\n", base.string().c_str(), ext);
+      for (const char* ext : written) std::printf("    %s%s\n", base.string().c_str(), ext);
+      if (a.refine) std::printf("%s", format_refine_report(report).c_str());
     }
   }
   if (!a.quiet && first == 0 && a.to_s < 0)
@@ -169,6 +190,10 @@ const CommandRegistration registration("take", 63, [](CLI::App& app) -> RunFunct
       ->check(CLI::NonNegativeNumber)->capture_default_str();
   exp->add_option("--to", e->to_s, "End of the cut, seconds (default: the end of the take)");
   add_origin_option(*exp, e->origin);
+  exp->add_flag("--refine", e->refine,
+                "Also refine each subject offline (spec 8, docs/refinement.md): NAME.refined.result.npz, "
+                "NAME.refined.bvh and NAME.refined.amass.npz beside the live files (needs the camera's K: the take's, or --K)");
+  add_refine_options(*exp, e->refine_args);
   exp->add_flag("-q,--quiet", e->quiet, "No summary");
   auto l = std::make_shared<ListArgs>();
   CLI::App* list = app.add_subcommand(

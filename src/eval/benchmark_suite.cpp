@@ -14,6 +14,7 @@
 
 #include "robustcap/base/error.h"
 #include "robustcap/eval/metrics.h"
+#include "robustcap/refine/refinement.h"
 #include "robustcap/synth/imu_synthesis.h"
 #include "robustcap/synth/vision_failure.h"
 
@@ -95,11 +96,32 @@ std::vector<SuiteRun> run_clip(const fusion::MethodWeights& weights, const body:
     fusion::Estimator estimator(weights, body, estimator_options);
     fusion::SequenceResult result;
     fusion::run_sequence(estimator, recording, result);
-    SuiteRun run = measure(model, result, sensors);
-    run.clip = clip.name;
-    run.group = clip.group;
-    run.condition = condition;
-    runs.push_back(std::move(run));
+    refine::RefineInputs inputs;
+    inputs.source = clip.name;
+    inputs.frames = recording.frames;
+    inputs.kp2d = recording.kp2d;
+    inputs.imu_ori = recording.imu_ori;
+    inputs.K = camera.K.cast<double>();
+    const auto add_run = [&](const fusion::SequenceResult& r, const std::string& name, double refine_seconds) {
+      SuiteRun run = measure(model, r, sensors);
+      run.clip = clip.name;
+      run.group = clip.group;
+      run.condition = name;
+      run.reprojection_px = refine::mean_reprojection_px(body, inputs, r, options.refine_options);
+      run.refine_ms_per_frame = 1e3 * refine_seconds / std::max(1, r.frames);
+      runs.push_back(std::move(run));
+    };
+    add_run(result, condition, 0.0);
+    if (std::find(options.refine.begin(), options.refine.end(), condition) == options.refine.end()) continue;
+    refine::RefineOptions refine_options = options.refine_options;
+    refine_options.threads = 1;
+    for (const bool original : {false, true}) {
+      if (original && !options.refine_original_too) continue;
+      refine_options.imu_term = original ? refine::ImuTerm::kOriginal : refine::ImuTerm::kRotationDistance;
+      refine::RefineReport report;
+      const fusion::SequenceResult refined = refine::refine_sequence(body, *options.prior, inputs, result, refine_options, &report);
+      add_run(refined, condition + (original ? kRefineOriginalSuffix : kRefineSuffix), report.seconds);
+    }
   }
   return runs;
 }
@@ -115,6 +137,13 @@ void SuiteOptions::validate() const {
   }
   if (vision.empty() && !imu_only) throw Error(ErrorKind::kValue, "suite: expected at least one condition, got none");
   if (threads < 0) throw Error(ErrorKind::kValue, "suite threads: expected >= 0, got " + std::to_string(threads));
+  for (const std::string& condition : refine) {
+    const bool known = (condition == kImuOnlyCondition && imu_only) ||
+                       std::find(vision.begin(), vision.end(), condition) != vision.end();
+    if (!known) throw Error(ErrorKind::kValue, "suite refine: '" + condition + "' is not one of the suite's conditions");
+  }
+  if (!refine.empty() && !prior) throw Error(ErrorKind::kValue, "suite refine: expected a pose prior, got none");
+  if (!refine.empty()) refine_options.validate();
   camera.validate();
   synthesis.validate();
   estimator.validate();
@@ -124,8 +153,15 @@ SuiteResults run_suite(const fusion::MethodWeights& weights, const body::BodyMod
                        std::span<const SuiteClip> clips, const SuiteOptions& options, const SuiteProgress& progress) {
   options.validate();
   SuiteResults results;
-  if (options.imu_only) results.conditions.push_back(kImuOnlyCondition);
-  results.conditions.insert(results.conditions.end(), options.vision.begin(), options.vision.end());
+  std::vector<std::string> base;  // the online runs; each refined one follows its own
+  if (options.imu_only) base.push_back(kImuOnlyCondition);
+  base.insert(base.end(), options.vision.begin(), options.vision.end());
+  for (const std::string& condition : base) {
+    results.conditions.push_back(condition);
+    if (std::find(options.refine.begin(), options.refine.end(), condition) == options.refine.end()) continue;
+    results.conditions.push_back(condition + kRefineSuffix);
+    if (options.refine_original_too) results.conditions.push_back(condition + kRefineOriginalSuffix);
+  }
   for (const SuiteClip& clip : clips) {
     if (clip.motion.frames() < kMinSuiteFrames)
       throw Error(ErrorKind::kValue, clip.name + ": expected at least " + std::to_string(kMinSuiteFrames) +
@@ -144,7 +180,7 @@ SuiteResults run_suite(const fusion::MethodWeights& weights, const body::BodyMod
   const auto worker = [&] {
     for (std::size_t i = next++; i < clips.size(); i = next++) {
       try {
-        per_clip[i] = run_clip(weights, body, model, clips[i], options, results.conditions);
+        per_clip[i] = run_clip(weights, body, model, clips[i], options, base);
       } catch (...) {
         std::lock_guard<std::mutex> lock(mutex);
         if (!failure) failure = std::current_exception();
@@ -174,6 +210,7 @@ std::vector<SuiteSummary> summarize_suite(const SuiteResults& results) {
     s.group = group;
     s.condition = condition;
     std::array<double, fusion::kNumConfidenceRegimes> regime_sum{};  // sum over clips of sum_k / T
+    int reprojection_clips = 0;
     for (const SuiteRun& r : results.runs) {
       if (r.group != group || r.condition != condition) continue;
       ++s.clips;
@@ -183,6 +220,10 @@ std::vector<SuiteSummary> summarize_suite(const SuiteResults& results) {
       s.angular_error_deg += r.angular_error_deg;
       s.root_error_cm += r.root_error_cm;
       s.jitter_km_s3 += r.jitter_km_s3;
+      if (!std::isnan(r.reprojection_px)) {
+        s.reprojection_px += r.reprojection_px;
+        ++reprojection_clips;
+      }
       for (int k = 0; k < fusion::kNumConfidenceRegimes; ++k) {
         s.regime_frames[k] += r.regime_frames[k];
         s.regime_share[k] += static_cast<double>(r.regime_frames[k]) / r.frames;
@@ -196,6 +237,7 @@ std::vector<SuiteSummary> summarize_suite(const SuiteResults& results) {
     s.angular_error_deg /= n;
     s.root_error_cm /= n;
     s.jitter_km_s3 /= n;
+    s.reprojection_px = reprojection_clips > 0 ? s.reprojection_px / reprojection_clips : nan();
     for (int k = 0; k < fusion::kNumConfidenceRegimes; ++k) {
       s.regime_mpjpe_mm[k] = s.regime_frames[k] > 0 ? regime_sum[k] / s.regime_share[k] : nan();
       s.regime_share[k] /= n;
@@ -210,7 +252,7 @@ std::vector<SuiteSummary> summarize_suite(const SuiteResults& results) {
     mean.group = "mean";
     mean.condition = condition;
     std::array<int, fusion::kNumConfidenceRegimes> groups_with_regime{};
-    int groups = 0;
+    int groups = 0, groups_with_reprojection = 0;
     for (const SuiteSummary& s : out) {
       if (s.condition != condition || s.group == "mean") continue;
       ++groups;
@@ -221,6 +263,10 @@ std::vector<SuiteSummary> summarize_suite(const SuiteResults& results) {
       mean.angular_error_deg += s.angular_error_deg;
       mean.root_error_cm += s.root_error_cm;
       mean.jitter_km_s3 += s.jitter_km_s3;
+      if (!std::isnan(s.reprojection_px)) {
+        mean.reprojection_px += s.reprojection_px;
+        ++groups_with_reprojection;
+      }
       for (int k = 0; k < fusion::kNumConfidenceRegimes; ++k) {
         mean.regime_frames[k] += s.regime_frames[k];
         mean.regime_share[k] += s.regime_share[k];
@@ -236,6 +282,7 @@ std::vector<SuiteSummary> summarize_suite(const SuiteResults& results) {
     mean.angular_error_deg /= groups;
     mean.root_error_cm /= groups;
     mean.jitter_km_s3 /= groups;
+    mean.reprojection_px = groups_with_reprojection > 0 ? mean.reprojection_px / groups_with_reprojection : nan();
     for (int k = 0; k < fusion::kNumConfidenceRegimes; ++k) {
       mean.regime_mpjpe_mm[k] = groups_with_regime[k] > 0 ? mean.regime_mpjpe_mm[k] / groups_with_regime[k] : nan();
       mean.regime_share[k] /= groups;
@@ -268,14 +315,14 @@ std::string format_suite_tables(std::span<const SuiteSummary> summary, bool mark
     const std::string title = group == "mean" ? "mean over the groups" : group + " (" + std::to_string(clips) + " clips)";
     text += (text.empty() ? "" : "\n") + (markdown ? "**" + title + "**\n" : title + "\n");
     if (markdown) {
-      text += "\n| condition | MPJPE mm | PA-MPJPE mm | ang. err. deg | root err. cm | jitter km/s³ | high: MPJPE mm (share) | "
-              "lerp | low |\n|---|---|---|---|---|---|---|---|---|\n";
+      text += "\n| condition | MPJPE mm | PA-MPJPE mm | ang. err. deg | root err. cm | jitter km/s³ | reproj. px | "
+              "high: MPJPE mm (share) | lerp | low |\n|---|---|---|---|---|---|---|---|---|---|\n";
     } else {
-      std::snprintf(line, sizeof line, "%-10s %8s %9s %8s %9s %9s   %-16s %-16s %-16s\n", "condition", "MPJPE", "PA-MPJPE",
-                    "AngErr", "RootErr", "Jitter", "high MPJPE", "lerp MPJPE", "low MPJPE");
+      std::snprintf(line, sizeof line, "%-22s %8s %9s %8s %9s %9s %8s   %-16s %-16s %-16s\n", "condition", "MPJPE", "PA-MPJPE",
+                    "AngErr", "RootErr", "Jitter", "Reproj", "high MPJPE", "lerp MPJPE", "low MPJPE");
       text += line;
-      std::snprintf(line, sizeof line, "%-10s %8s %9s %8s %9s %9s   %-16s %-16s %-16s\n", "", "mm", "mm", "deg", "cm",
-                    "km/s^3", "mm (share)", "mm (share)", "mm (share)");
+      std::snprintf(line, sizeof line, "%-22s %8s %9s %8s %9s %9s %8s   %-16s %-16s %-16s\n", "", "mm", "mm", "deg", "cm",
+                    "km/s^3", "px", "mm (share)", "mm (share)", "mm (share)");
       text += line;
     }
     for (const SuiteSummary& s : summary) {
@@ -283,14 +330,20 @@ std::string format_suite_tables(std::span<const SuiteSummary> summary, bool mark
       const std::string high = regime_cell(s, fusion::ConfidenceRegime::kHigh);
       const std::string lerp = regime_cell(s, fusion::ConfidenceRegime::kLerp);
       const std::string low = regime_cell(s, fusion::ConfidenceRegime::kLow);
-      if (markdown) {
-        std::snprintf(line, sizeof line, "| %s | %.1f | %.1f | %.2f | %.1f | %.3f | %s | %s | %s |\n", s.condition.c_str(),
-                      s.mpjpe_mm, s.pa_mpjpe_mm, s.angular_error_deg, s.root_error_cm, s.jitter_km_s3, high.c_str(),
-                      lerp.c_str(), low.c_str());
+      char reprojection[32];
+      if (std::isnan(s.reprojection_px)) {
+        std::snprintf(reprojection, sizeof reprojection, "-");
       } else {
-        std::snprintf(line, sizeof line, "%-10s %8.1f %9.1f %8.2f %9.1f %9.3f   %-16s %-16s %-16s\n", s.condition.c_str(),
-                      s.mpjpe_mm, s.pa_mpjpe_mm, s.angular_error_deg, s.root_error_cm, s.jitter_km_s3, high.c_str(),
-                      lerp.c_str(), low.c_str());
+        std::snprintf(reprojection, sizeof reprojection, "%.1f", s.reprojection_px);
+      }
+      if (markdown) {
+        std::snprintf(line, sizeof line, "| %s | %.1f | %.1f | %.2f | %.1f | %.3f | %s | %s | %s | %s |\n", s.condition.c_str(),
+                      s.mpjpe_mm, s.pa_mpjpe_mm, s.angular_error_deg, s.root_error_cm, s.jitter_km_s3, reprojection,
+                      high.c_str(), lerp.c_str(), low.c_str());
+      } else {
+        std::snprintf(line, sizeof line, "%-22s %8.1f %9.1f %8.2f %9.1f %9.3f %8s   %-16s %-16s %-16s\n", s.condition.c_str(),
+                      s.mpjpe_mm, s.pa_mpjpe_mm, s.angular_error_deg, s.root_error_cm, s.jitter_km_s3, reprojection,
+                      high.c_str(), lerp.c_str(), low.c_str());
       }
       text += line;
     }
@@ -324,6 +377,8 @@ nlohmann::json suite_to_json(const SuiteResults& results, std::span<const SuiteS
                     {"root_error_cm", r.root_error_cm},
                     {"jitter_km_s3", r.jitter_km_s3},
                     {"subject_distance_m", r.subject_distance_m},
+                    {"reprojection_px", std::isnan(r.reprojection_px) ? nlohmann::json(nullptr) : nlohmann::json(r.reprojection_px)},
+                    {"refine_ms_per_frame", r.refine_ms_per_frame},
                     {"regime_frames", regimes(r.regime_frames)},
                     {"regime_mpjpe_mm", finite_regimes(mean)}});
   }
@@ -338,6 +393,7 @@ nlohmann::json suite_to_json(const SuiteResults& results, std::span<const SuiteS
                     {"angular_error_deg", s.angular_error_deg},
                     {"root_error_cm", s.root_error_cm},
                     {"jitter_km_s3", s.jitter_km_s3},
+                    {"reprojection_px", std::isnan(s.reprojection_px) ? nlohmann::json(nullptr) : nlohmann::json(s.reprojection_px)},
                     {"regime_frames", regimes(s.regime_frames)},
                     {"regime_share", regimes(s.regime_share)},
                     {"regime_mpjpe_mm", finite_regimes(s.regime_mpjpe_mm)}});

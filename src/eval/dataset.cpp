@@ -115,6 +115,8 @@ fs::path test_set_path(const fs::path& data_dir, Dataset dataset) {
 void DatasetOptions::validate() const {
   if (max_entries < 0)
     throw Error(ErrorKind::kValue, "dataset options: max_entries is " + std::to_string(max_entries) + ", expected >= 0");
+  if (refine && !prior) throw Error(ErrorKind::kValue, "dataset options: refine is set, expected a pose prior, got none");
+  if (refine) refine->validate();
 }
 
 DatasetRun run_dataset_protocol(const fs::path& data_dir, const fs::path& weights_path, const MetricsModel& model,
@@ -135,8 +137,10 @@ DatasetRun run_dataset_protocol(const fs::path& data_dir, const fs::path& weight
   fusion::Estimator estimator(weights, model.body(), estimator_options);
 
   DatasetRun run;
-  run.notes.push_back("dataset " + std::string(to_string(options.dataset)) + ": online pass only; the offline SMPLify "
-                      "refinement of spec 8 is out of scope, so numbers are not the paper's final ones");
+  run.notes.push_back("dataset " + std::string(to_string(options.dataset)) +
+                      (options.refine ? ": online pass, then the offline refinement of spec 8 (rows 'refined')"
+                                      : ": online pass only; the paper's final numbers include the offline refinement "
+                                        "of spec 8 (--refine)"));
   run.notes.push_back(set.source() + ": " + std::string(to_string(set.layout())) + " layout, " +
                       std::to_string(set.num_sequences()) + " sequences, " + std::to_string(set.entries().size()) +
                       " (sequence, view) entries");
@@ -196,6 +200,26 @@ DatasetRun run_dataset_protocol(const fs::path& data_dir, const fs::path& weight
                                        info.name + " (truth)");
     report.predicted_joints = posed_joints(model.body(), predicted);
     report.true_joints = posed_joints(model.body(), truth);
+    if (options.refine) {
+      fusion::SequenceResult online;
+      online.frames = info.frames;
+      online.pose = std::move(pose);
+      online.p_camera_root = std::move(tran);
+      std::vector<float> imu_ori(frames * 6 * 9);
+      for (std::size_t s = 0; s < frames * 6; ++s)
+        for (int k = 0; k < 9; ++k) imu_ori[s * 9 + static_cast<std::size_t>(k)] = e.ori[s](k / 3, k % 3);
+      refine::RefineInputs inputs;
+      inputs.source = set.source() + ": " + info.name;
+      inputs.frames = info.frames;
+      inputs.kp2d = e.kp2d;
+      inputs.imu_ori = imu_ori;
+      inputs.K = e.K.cast<double>();
+      const fusion::SequenceResult refined = refine::refine_sequence(model.body(), *options.prior, inputs, online, *options.refine);
+      const MotionView refined_view{refined.pose, refined.p_camera_root, info.frames};
+      report.refined_metrics = evaluate_sequence(model, refined_view, truth, metrics_options, info.name + " (refined)",
+                                                 info.name + " (truth)");
+      report.refined_joints = posed_joints(model.body(), refined_view);
+    }
     run.sequences.push_back(std::move(report));
   }
   if (run.excluded > 0) {

@@ -153,6 +153,7 @@ function makeSkeleton(color) {
 }
 const predicted = makeSkeleton(0xef4e4e);
 const truth = makeSkeleton(0x47a3f3);
+const refined = makeSkeleton(0x57b85a);
 let grid = null;
 
 function setPose(skel, flat, frame) {
@@ -207,12 +208,17 @@ function selectSequence(index) {
 function show() {
   setPose(predicted, seq.predicted, frame);
   setPose(truth, seq.truth, frame);
+  refined.group.visible = !!seq.refined;
+  document.getElementById('refined-key').style.display = seq.refined ? '' : 'none';
+  if (seq.refined) setPose(refined, seq.refined, frame);
   slider.value = String(frame);
   const original = frame * seq.stride;
   const m = seq.mpjpe_mm[original];
+  const r = seq.refined_mpjpe_mm ? seq.refined_mpjpe_mm[original] : undefined;
   const c = seq.confidence.length ? seq.confidence[original] : null;
   readout.textContent = `frame ${original} / ${seq.frames - 1}  (${(original / seq.fps).toFixed(2)} s)\n` +
-      `MPJPE ${m === undefined ? '-' : m.toFixed(1)} mm` + (c === null ? '' : `\nconfidence ${c.toFixed(2)}`);
+      `MPJPE ${m === undefined ? '-' : m.toFixed(1)} mm` + (r === undefined ? '' : `, refined ${r.toFixed(1)} mm`) +
+      (c === null ? '' : `\nconfidence ${c.toFixed(2)}`);
   renderer.render(scene, camera);
   window.__robustcapFramesDrawn = (window.__robustcapFramesDrawn || 0) + 1;
 }
@@ -294,7 +300,10 @@ std::string render_html_report(std::span<const SequenceReport> sequences, const 
           "<th>angular err<small>deg</small></th><th>joint pos err<small>cm</small></th>"
           "<th>jitter<small>km/s&sup3;</small></th><th>tran err<small>cm, none</small></th>"
           "<th>tran err<small>cm, first</small></th><th>tran err<small>cm, last</small></th></tr>\n";
-  for (const auto& s : sequences) html += summary_row(s.name, s.metrics, false);
+  for (const auto& s : sequences) {
+    html += summary_row(s.name, s.metrics, false);
+    if (s.refined_metrics) html += summary_row(s.name + " refined", *s.refined_metrics, false);
+  }
   if (mean && sequences.size() > 1) html += summary_row("mean", *mean, true);
   html += "</table>\n";
   for (const auto& plot : summary_plots(sequences)) html += "<div class=\"plots\">" + plot.svg + "</div>\n";
@@ -318,6 +327,12 @@ std::string render_html_report(std::span<const SequenceReport> sequences, const 
     nlohmann::json mpjpe = nlohmann::json::array();
     for (double v : s.metrics.mpjpe_per_frame_m) mpjpe.push_back(std::round(v * 10000.0) / 10.0);
     e["mpjpe_mm"] = mpjpe;
+    if (s.refined_metrics && !s.refined_joints.empty()) {
+      e["refined"] = view_joints(s.refined_joints, frames, stride);
+      nlohmann::json refined_mpjpe = nlohmann::json::array();
+      for (double v : s.refined_metrics->mpjpe_per_frame_m) refined_mpjpe.push_back(std::round(v * 10000.0) / 10.0);
+      e["refined_mpjpe_mm"] = refined_mpjpe;
+    }
     nlohmann::json conf = nlohmann::json::array();
     for (float c : s.confidence) conf.push_back(std::round(c * 1000.0f) / 1000.0f);
     e["confidence"] = conf;
@@ -325,7 +340,9 @@ std::string render_html_report(std::span<const SequenceReport> sequences, const 
   }
   html += "<section><h2>Prediction against truth</h2>\n<div class=\"viewer\">\n<div id=\"view\"></div>\n"
           "<div class=\"controls\">\n<div><span class=\"key\" style=\"background:#ef4e4e\"></span>prediction"
-          "&nbsp;&nbsp;<span class=\"key\" style=\"background:#47a3f3\"></span>truth</div>\n"
+          "&nbsp;&nbsp;<span class=\"key\" style=\"background:#47a3f3\"></span>truth"
+          "<span id=\"refined-key\" style=\"display:none\">&nbsp;&nbsp;<span class=\"key\" style=\"background:#57b85a\">"
+          "</span>refined</span></div>\n"
           "<label for=\"sequence\">sequence</label><select id=\"sequence\"></select>\n"
           "<label for=\"frame\">frame</label><input id=\"frame\" type=\"range\" min=\"0\" max=\"0\" value=\"0\">\n"
           "<button id=\"play\">Pause</button>\n<pre class=\"readout\" id=\"readout\"></pre>\n"

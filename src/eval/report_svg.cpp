@@ -231,6 +231,7 @@ std::vector<SvgPlot> sequence_plots(const SequenceReport& seq) {
   LineChart error{"Joint error over time (" + kp + ")", "error (mm)", seq.fps, {}, seq.episodes, {}, 0};
   error.series.push_back({"MPJPE", "#d64545", scaled(m.mpjpe_per_frame_m, 1000), 0});
   error.series.push_back({"PA-MPJPE", "#2680c2", scaled(m.pa_mpjpe_per_frame_m, 1000), 0});
+  if (seq.refined_metrics) error.series.push_back({"MPJPE refined", "#3f9142", scaled(seq.refined_metrics->mpjpe_per_frame_m, 1000), 0});
   if (m.has_mesh) error.series.push_back({"PVE", "#3f9142", scaled(m.pve_per_frame_m, 1000), 0});
   plots.push_back({seq.name + "_error_over_time.svg", error.title, svg_line_chart(error)});
 

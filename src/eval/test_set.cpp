@@ -543,6 +543,7 @@ TestEntry TestSet::Impl::load(std::size_t k) const {
   const auto [kp_tensor, kp_offset] = view_keypoints(i, e.info.view, T);
   assert(kp_tensor);
   e.kp2d = keypoints_z1(kp_tensor->to_f32(), kp_offset, T, kp_tensor->shape.back(), kp_normalised, K_inv);
+  e.K = K_inv.inverse();
 
   // Gravity: static cameras once from the view's (or the first) extrinsic, 3DPW's per frame.
   const bool per_frame = protocol.gravity_per_frame && Tcw.shape.size() == 3 && camera_frame;

@@ -22,7 +22,7 @@ enum Op : std::uint8_t {
   kProto = 0x80, kNewObj = 0x81, kTuple1 = 0x85, kTuple2 = 0x86, kTuple3 = 0x87, kNewTrue = 0x88,
   kNewFalse = 0x89, kLong1 = 0x8a, kLong4 = 0x8b, kShortBinUnicode = 0x8c, kBinUnicode8 = 0x8d,
   kBinBytes8 = 0x8e, kEmptySet = 0x8f, kAddItems = 0x90, kFrozenSet = 0x91, kNewObjEx = 0x92,
-  kStackGlobal = 0x93, kMemoize = 0x94, kFrame = 0x95,
+  kStackGlobal = 0x93, kMemoize = 0x94, kFrame = 0x95, kByteArray8 = 0x96,
 };
 
 std::string opcode_text(std::uint8_t op) {
@@ -283,6 +283,7 @@ class Machine {
       case kBinBytes: push(make_text(Kind::kBytes, take(take_le<std::uint32_t>()))); break;
       case kShortBinBytes: push(make_text(Kind::kBytes, take(take(1)[0]))); break;
       case kBinBytes8: push(make_text(Kind::kBytes, take(take_le<std::uint64_t>()))); break;
+      case kByteArray8: push(make_text(Kind::kBytes, take(take_le<std::uint64_t>()))); break;  // in-band buffers
       case kEmptyDict: push(PickleNode::make(Kind::kDict)); break;
       case kEmptyList: push(PickleNode::make(Kind::kList)); break;
       case kEmptyTuple: push(make_tuple({})); break;
@@ -401,10 +402,14 @@ class Machine {
         break;
       }
       case kBuild: {
-        // BUILD sets instance attributes (__setstate__). The objects torch checkpoints hold keep no
-        // data there that we expose (e.g. OrderedDict._metadata of a state dict), so it is dropped.
-        pop();
-        top();
+        // BUILD sets instance attributes (__setstate__). Without a hook it is dropped: the objects
+        // torch checkpoints hold keep no data there that we expose (e.g. OrderedDict._metadata).
+        auto state = pop();
+        auto object = top();
+        if (hooks_.build) {
+          auto built = hook([&] { return hooks_.build(object, state); });
+          stack_.back() = built;
+        }
         break;
       }
       default: error(ErrorKind::kUnsupported, "unsupported pickle opcode");

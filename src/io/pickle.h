@@ -50,6 +50,9 @@ struct PickleHooks {
   std::function<PickleRef(const PickleRef& pid)> persistent_load;
   // REDUCE and NEWOBJ: callable(*args).
   std::function<PickleRef(const PickleRef& callable, const PickleRef& args)> call;
+  // BUILD: object.__setstate__(state); may be empty, then the state is dropped. Returns the object
+  // that replaces the top of the stack (usually `object` itself, filled in).
+  std::function<PickleRef(const PickleRef& object, const PickleRef& state)> build;
 };
 
 // Runs the pickle in `bytes`; `name` (e.g. "model.pt: archive/data.pkl") prefixes errors, which

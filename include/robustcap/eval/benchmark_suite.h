@@ -26,6 +26,8 @@
 #include "robustcap/fusion/method_weights.h"
 #include "robustcap/fusion/sequence_runner.h"
 #include "robustcap/motion/motion.h"
+#include "robustcap/refine/pose_prior.h"
+#include "robustcap/refine/refinement.h"
 #include "robustcap/synth/camera.h"
 #include "robustcap/synth/sensor_synthesis.h"
 
@@ -46,11 +48,21 @@ struct SuiteOptions {
   synth::FramingCameraOptions camera;                     // the camera of every clip
   synth::SensorSynthesisOptions synthesis;                // IMU and keypoint synthesis
   fusion::EstimatorOptions estimator;                     // camera_gravity is set per clip
+  // Offline refinement (spec §8) after the online pass of these conditions ("imu_only" or a preset
+  // of `vision`): each adds the condition "<condition>+refine", and with refine_original_too also
+  // "<condition>+refine-original" (the original IMU term). Needs `prior`. Each clip's refinement
+  // runs on one thread (the clips run in parallel).
+  std::vector<std::string> refine;
+  bool refine_original_too = false;
+  const refine::PosePrior* prior = nullptr;
+  refine::RefineOptions refine_options;
   // Throws robustcap::Error(kValue) for an unknown preset, no run at all or threads < 0.
   void validate() const;
 };
 
 inline constexpr const char* kImuOnlyCondition = "imu_only";
+inline constexpr const char* kRefineSuffix = "+refine";
+inline constexpr const char* kRefineOriginalSuffix = "+refine-original";
 inline constexpr int kMinSuiteFrames = 20;  // a third of a second at 60 fps (the presets squeeze into it)
 
 // One estimator run on one clip.
@@ -65,6 +77,10 @@ struct SuiteRun {
   double root_error_cm = 0;       // root position, no alignment (frame 0 known)
   double jitter_km_s3 = 0;        // of the prediction
   double subject_distance_m = 0;  // mean depth of the root in the camera frame
+  // Mean pixel distance of the projected landmarks to the keypoints, over the landmarks the
+  // refinement fits with confidence > 0.5 (refine::mean_reprojection_px); NaN without keypoints.
+  double reprojection_px = 0;
+  double refine_ms_per_frame = 0;  // refined conditions: the refinement's time per frame
   // By fusion::ConfidenceRegime (low, lerp, high): frames and the sum of their per-frame MPJPE (mm).
   std::array<int, fusion::kNumConfidenceRegimes> regime_frames{};
   std::array<double, fusion::kNumConfidenceRegimes> regime_mpjpe_sum_mm{};
@@ -85,6 +101,7 @@ struct SuiteSummary {
   int clips = 0;
   int frames = 0;
   double mpjpe_mm = 0, pa_mpjpe_mm = 0, angular_error_deg = 0, root_error_cm = 0, jitter_km_s3 = 0;
+  double reprojection_px = 0;  // mean over the clips that have keypoints; NaN when none has
   std::array<int, fusion::kNumConfidenceRegimes> regime_frames{};       // frames of all clips
   std::array<double, fusion::kNumConfidenceRegimes> regime_share{};     // mean over clips of the frame share
   std::array<double, fusion::kNumConfidenceRegimes> regime_mpjpe_mm{};  // NaN where no frame ran

@@ -1,6 +1,6 @@
 #pragma once
 // The authors' evaluation protocol on their preprocessed test sets (spec §9.1-9.2, their
-// evaluate.py), online pass only (the offline SMPLify refinement of spec §8 is out of scope): what
+// evaluate.py), the online pass and, when asked, the offline refinement of spec §8 after it: what
 // each dataset does differently (first frame, flat floor, gravity, translation error, exclusions) and
 // the run over a test set.
 //
@@ -18,6 +18,8 @@
 
 #include "robustcap/eval/metrics.h"
 #include "robustcap/eval/report.h"
+#include "robustcap/refine/pose_prior.h"
+#include "robustcap/refine/refinement.h"
 
 namespace robustcap::eval {
 
@@ -73,7 +75,11 @@ std::filesystem::path test_set_path(const std::filesystem::path& data_dir, Datas
 struct DatasetOptions {
   Dataset dataset = Dataset::kAist;  // which protocol (first frame, floor, gravity, exclusions)
   int max_entries = 0;               // evaluate at most this many (sequence, view) entries (0 = all)
-  // Throws robustcap::Error(kValue) when max_entries < 0.
+  // The offline refinement after the online pass (the authors' `run_smplify=True`), with the view's
+  // K: each SequenceReport then carries refined_metrics and refined_joints. `prior` must outlive the run.
+  const refine::PosePrior* prior = nullptr;
+  std::optional<refine::RefineOptions> refine;
+  // Throws robustcap::Error(kValue) when max_entries < 0, or refine is set without a prior.
   void validate() const;
 };
 

@@ -7,6 +7,7 @@
 // plots are inline SVG), so it opens offline from a file:// URL.
 #include <array>
 #include <filesystem>
+#include <optional>
 #include <span>
 #include <string>
 #include <string_view>
@@ -42,6 +43,10 @@ struct SequenceReport {
   // known, else root at the origin).
   std::vector<Vec3f> predicted_joints;
   std::vector<Vec3f> true_joints;
+  // The offline refinement of the same sequence (spec §8), when it ran: its metrics against the same
+  // truth and its posed joints (like predicted_joints). The report shows it beside the online result.
+  std::optional<SequenceMetrics> refined_metrics;
+  std::vector<Vec3f> refined_joints;
 };
 
 // Joint positions of a motion in the camera frame (FK with the root translation; root at the origin

@@ -57,6 +57,7 @@ struct TestEntry {
   std::vector<Mat3f> ori;      // frames x 6 camera_R_bone
   std::vector<float> kp2d;     // frames x 33 x 3: (x, y) on the z = 1 plane (K^-1 applied), confidence
   std::vector<Vec3f> gravity;  // 1 (static camera) or frames (moving camera) unit "down", camera frame
+  Mat3f K = Mat3f::Identity(); // the view's intrinsics in pixels (for the refinement's reprojection)
 };
 
 class TestSet {
