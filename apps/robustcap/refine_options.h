@@ -54,7 +54,15 @@ inline void add_refine_options(CLI::App& app, RefineArgs& args, bool with_K = tr
       ->capture_default_str()->group(group);
   app.add_option("--refine-window", args.options.window_frames, "Frames solved together (windows chain through their last frame)")
       ->capture_default_str()->group(group);
-  app.add_option("--refine-iterations", args.options.max_iterations, "Levenberg-Marquardt iterations per window")
+  app.add_option("--refine-translation-iterations", args.options.translation_iterations,
+                 "First stage: Levenberg-Marquardt iterations per window on the root positions alone (0 = none)")
+      ->capture_default_str()->group(group);
+  app.add_option("--refine-iterations", args.options.max_iterations,
+                 "Second stage: Levenberg-Marquardt iterations per window on poses and positions (0 = none)")
+      ->capture_default_str()->group(group);
+  app.add_option("--refine-max-step", args.options.max_step,
+                 "Largest step of the second stage (trust-region radius, rad and m): what keeps the fit near the "
+                 "online estimate")
       ->capture_default_str()->group(group);
   app.add_flag("--use-head", args.options.use_head, "Also fit the eye, ear and mouth landmarks (1-9)")->group(group);
 }

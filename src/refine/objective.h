@@ -249,4 +249,71 @@ struct SmoothCost {
   }
 };
 
+// SmoothCost with its derivatives taken frame by frame: each residual is a function of the
+// difference f(θ_t) − f(θ_{t−1}) of one landmark coordinate, so the chain rule needs each frame's
+// landmarks differentiated by that frame's 75 parameters only (two Jet<75> passes instead of one
+// Jet<150> pass over both frames). Same values as AutoDiffCostFunction<SmoothCost> (a test).
+class SmoothCostFunction final : public ceres::SizedCostFunction<kSmoothResiduals, kPoseParams, 3, kPoseParams, 3> {
+ public:
+  explicit SmoothCostFunction(SmoothCost cost) : cost_(cost) {}
+
+  bool Evaluate(const double* const* parameters, double* residuals, double** jacobians) const override {
+    if (jacobians == nullptr) return cost_(parameters[0], parameters[1], parameters[2], parameters[3], residuals);
+    using J = ceres::Jet<double, kPoseParams + 3>;
+    // Per frame: (u, v, x, y, z) of every landmark with its derivatives by the frame's parameters.
+    std::array<std::array<J, 5>, kNumLandmarks> f[2];
+    for (int side = 0; side < 2; ++side) {
+      std::array<J, kPoseParams> aa;
+      std::array<J, 3> root;
+      for (int k = 0; k < kPoseParams; ++k) aa[static_cast<std::size_t>(k)] = J(parameters[2 * side][k], k);
+      for (int k = 0; k < 3; ++k) root[static_cast<std::size_t>(k)] = J(parameters[2 * side + 1][k], kPoseParams + k);
+      std::array<std::array<J, 9>, kNumJoints> global;
+      std::array<std::array<J, 3>, kNumJoints> joints;
+      std::array<std::array<J, 3>, kNumLandmarks> m;
+      pose_body(*cost_.body, aa.data(), root.data(), global, joints);
+      posed_landmarks(*cost_.body, global, joints, m);
+      for (int n = 0; n < kNumLandmarks; ++n) {
+        auto& out = f[side][static_cast<std::size_t>(n)];
+        if (cost_.frame->confidence[static_cast<std::size_t>(n)] == 0.0) continue;
+        if (!project(cost_.K, m[static_cast<std::size_t>(n)], out[0], out[1])) return false;
+        for (int k = 0; k < 3; ++k) out[2 + static_cast<std::size_t>(k)] = m[static_cast<std::size_t>(n)][static_cast<std::size_t>(k)];
+      }
+    }
+    for (int b = 0; b < 4; ++b) {
+      if (jacobians[b] != nullptr) std::fill_n(jacobians[b], kSmoothResiduals * (b % 2 == 0 ? kPoseParams : 3), 0.0);
+    }
+    for (int n = 0; n < kNumLandmarks; ++n) {
+      const double c = cost_.frame->confidence[static_cast<std::size_t>(n)];
+      for (int k = 0; k < 5; ++k) {
+        const int row = 5 * n + k;
+        if (c == 0.0) {
+          residuals[row] = 0.0;
+          continue;
+        }
+        const J& a = f[0][static_cast<std::size_t>(n)][static_cast<std::size_t>(k)];
+        const J& b = f[1][static_cast<std::size_t>(n)][static_cast<std::size_t>(k)];
+        const double weight = (k < 2 ? cost_.weights.smooth_2d : cost_.weights.smooth_3d) * c;
+        const ceres::Jet<double, 1> e(b.a - a.a, 0);
+        const ceres::Jet<double, 1> r = weight * l1_residual(e, k < 2 ? cost_.epsilon_px : cost_.epsilon_m);
+        residuals[row] = r.a;
+        const double slope = r.v[0];
+        for (int side = 0; side < 2; ++side) {
+          const J& g = side == 0 ? a : b;
+          const double sign = side == 0 ? -slope : slope;
+          if (double* jac = jacobians[2 * side]) {
+            for (int q = 0; q < kPoseParams; ++q) jac[row * kPoseParams + q] = sign * g.v[q];
+          }
+          if (double* jac = jacobians[2 * side + 1]) {
+            for (int q = 0; q < 3; ++q) jac[row * 3 + q] = sign * g.v[kPoseParams + q];
+          }
+        }
+      }
+    }
+    return true;
+  }
+
+ private:
+  SmoothCost cost_;
+};
+
 }  // namespace robustcap::refine::detail

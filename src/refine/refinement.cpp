@@ -292,7 +292,10 @@ void RefineOptions::validate() const {
   check(smooth_epsilon_px > 0 && smooth_epsilon_m > 0, "the smoothness epsilons must be > 0");
   check(min_confidence >= 0 && min_confidence < 1, "min_confidence must be in [0, 1)");
   check(window_frames >= 2, "window_frames must be at least 2, got " + std::to_string(window_frames));
-  check(max_iterations >= 1, "max_iterations must be at least 1");
+  check(max_iterations >= 0, "max_iterations must be >= 0");
+  check(translation_iterations >= 0, "translation_iterations must be >= 0");
+  check(max_iterations + translation_iterations >= 1, "max_iterations + translation_iterations must be at least 1");
+  check(std::isfinite(max_step) && max_step > 0, "max_step must be finite and > 0");
   check(threads >= 0, "threads must be >= 0");
 }
 
@@ -456,23 +459,43 @@ fusion::SequenceResult refine_sequence(const body::BodyModel& body, const PosePr
       FrameParams* prev = i > 0 ? &params[static_cast<std::size_t>(i) - 1] : (have_previous ? &previous : nullptr);
       const auto& f = data[static_cast<std::size_t>(i)];
       if (!prev || !f.any_landmark) continue;
-      auto* smooth = new ceres::AutoDiffCostFunction<detail::SmoothCost, detail::kSmoothResiduals, kPoseParams, 3, kPoseParams, 3>(
-          new detail::SmoothCost{&tables, &f, inputs.K, options.weights, options.smooth_epsilon_px, options.smooth_epsilon_m});
+      auto* smooth = new detail::SmoothCostFunction(
+          detail::SmoothCost{&tables, &f, inputs.K, options.weights, options.smooth_epsilon_px, options.smooth_epsilon_m});
       problem.AddResidualBlock(smooth, nullptr, prev->axis_angles.data(), prev->root.data(),
                                params[static_cast<std::size_t>(i)].axis_angles.data(), params[static_cast<std::size_t>(i)].root.data());
     }
     if (fitted > 0) {
       ceres::Solver::Options solver;
-      solver.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
-      // Eigen's sparse Cholesky: SuiteSparse would call the system BLAS, whose OpenMP threads spin
-      // between the small factorisations of a window and cost more than the whole solve.
-      solver.sparse_linear_algebra_library_type = ceres::EIGEN_SPARSE;
+      // Conjugate gradients on the normal equations, without a preconditioner: the bounded trust
+      // region keeps the damped system well conditioned, and neither J^T J nor its block diagonal is
+      // ever formed (forming them cost 2-3x the whole solve; the results agree to 0.1 mm MPJPE).
+      solver.linear_solver_type = ceres::CGNR;
+      solver.preconditioner_type = ceres::IDENTITY;
+      solver.max_linear_solver_iterations = 20;
       solver.max_num_iterations = options.max_iterations;
       solver.num_threads = threads;
       solver.logging_type = ceres::SILENT;
       solver.minimizer_progress_to_stdout = false;
       ceres::Solver::Summary summary;
-      ceres::Solve(solver, &problem, &summary);
+      // Stage 1: the root positions alone, the poses held at the online estimate (the well-posed part:
+      // where the body stands follows from the 2D landmarks once its shape is given).
+      if (options.translation_iterations > 0) {
+        for (int i = 0; i < n; ++i) {
+          if (data[static_cast<std::size_t>(i)].any_landmark)
+            problem.SetParameterBlockConstant(params[static_cast<std::size_t>(i)].axis_angles.data());
+        }
+        solver.max_num_iterations = options.translation_iterations;
+        ceres::Solve(solver, &problem, &summary);
+        for (int i = 0; i < n; ++i) {
+          if (data[static_cast<std::size_t>(i)].any_landmark)
+            problem.SetParameterBlockVariable(params[static_cast<std::size_t>(i)].axis_angles.data());
+        }
+      }
+      // Stage 2: poses and positions, in bounded steps (see RefineOptions::max_step).
+      solver.max_num_iterations = options.max_iterations;
+      solver.initial_trust_region_radius = options.max_step;
+      solver.max_trust_region_radius = options.max_step;
+      if (solver.max_num_iterations > 0) ceres::Solve(solver, &problem, &summary);
     }
     rep.frames_fitted += fitted;
     ++rep.windows;

@@ -110,9 +110,31 @@ TEST_P(ObjectiveDerivatives, SmoothnessTermsMatchCentralDifferences) {
   for (int trial = 0; trial < 3; ++trial) {
     Params a = random_params(rng), b = random_params(rng);
     const detail::FrameData f = random_frame(rng);
-    ceres::AutoDiffCostFunction<detail::SmoothCost, detail::kSmoothResiduals, kPoseParams, 3, kPoseParams, 3> cost(
-        new detail::SmoothCost{&tables_, &f, camera_K(), RefineWeights{}, 1.0, 0.001});
+    const detail::SmoothCost smooth{&tables_, &f, camera_K(), RefineWeights{}, 1.0, 0.001};
+    // The frame-by-frame analytic chain rule the solver uses, and plain autodiff over both frames.
+    detail::SmoothCostFunction cost(smooth);
+    ceres::AutoDiffCostFunction<detail::SmoothCost, detail::kSmoothResiduals, kPoseParams, 3, kPoseParams, 3> autodiff(
+        new detail::SmoothCost(smooth));
     EXPECT_LT(jacobian_error(cost, {&a.axis_angles, &a.root, &b.axis_angles, &b.root}), 2e-5) << "trial " << trial;
+    EXPECT_LT(jacobian_error(autodiff, {&a.axis_angles, &a.root, &b.axis_angles, &b.root}), 2e-5) << "trial " << trial;
+    // Both give the same residuals and Jacobians (to rounding).
+    const double* params[] = {a.axis_angles.data(), a.root.data(), b.axis_angles.data(), b.root.data()};
+    std::vector<double> r1(detail::kSmoothResiduals), r2(r1.size());
+    std::vector<std::vector<double>> j1, j2;
+    std::vector<double*> p1, p2;
+    for (const int size : {kPoseParams, 3, kPoseParams, 3}) {
+      j1.emplace_back(static_cast<std::size_t>(detail::kSmoothResiduals * size));
+      j2.emplace_back(static_cast<std::size_t>(detail::kSmoothResiduals * size));
+    }
+    for (std::size_t k = 0; k < 4; ++k) {
+      p1.push_back(j1[k].data());
+      p2.push_back(j2[k].data());
+    }
+    ASSERT_TRUE(cost.Evaluate(params, r1.data(), p1.data()));
+    ASSERT_TRUE(autodiff.Evaluate(params, r2.data(), p2.data()));
+    for (std::size_t i = 0; i < r1.size(); ++i) EXPECT_NEAR(r1[i], r2[i], 1e-12 * std::max(1.0, std::abs(r2[i])));
+    for (std::size_t k = 0; k < 4; ++k)
+      for (std::size_t i = 0; i < j1[k].size(); ++i) EXPECT_NEAR(j1[k][i], j2[k][i], 1e-9 * std::max(1.0, std::abs(j2[k][i])));
   }
 }
 

@@ -58,7 +58,16 @@ struct RefineOptions {
   // the priors alone would only pull the pose away from the sensors' estimate).
   double min_confidence = 0.0;
   int window_frames = 60;          // frames solved together; windows chain through their last frame
-  int max_iterations = 10;         // Levenberg-Marquardt iterations per window
+  // Each window is solved in two stages with Levenberg-Marquardt. First the root positions alone,
+  // the poses held at the online estimate (where the body stands follows from the landmarks once its
+  // pose is given), then everything with steps bounded by `max_step` (the trust region's radius,
+  // radians and metres). The bound is what keeps the fit near the online estimate: with the spec's
+  // weights the 3D terms (m²) are 10⁴-10⁶ times smaller than the reprojection (px²), so a fully
+  // converged fit follows the 2D landmarks into depth-ambiguous poses; the original's L-BFGS
+  // (lr 0.001, at most 25 evaluations) is bounded likewise. docs/refinement.md has the measurements.
+  int translation_iterations = 10;
+  int max_iterations = 10;         // second-stage iterations per window
+  double max_step = 0.1;
   int threads = 0;                 // Ceres threads; 0 = all cores
   // Throws robustcap::Error(kValue) naming the field.
   void validate() const;
