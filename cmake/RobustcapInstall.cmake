@@ -29,7 +29,7 @@ install(TARGETS robustcap RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 if(TARGET robustcap-train)
   install(TARGETS robustcap-train RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 endif()
-install(FILES ${PROJECT_SOURCE_DIR}/models/default.safetensors ${PROJECT_SOURCE_DIR}/models/README.md
+install(FILES ${PROJECT_SOURCE_DIR}/models/default.safetensors ${PROJECT_SOURCE_DIR}/models/pose_prior.npz ${PROJECT_SOURCE_DIR}/models/README.md
         DESTINATION ${CMAKE_INSTALL_DATADIR}/robustcap/models)
 install(DIRECTORY ${PROJECT_SOURCE_DIR}/data/cmu DESTINATION ${CMAKE_INSTALL_DATADIR}/robustcap/data)
 

@@ -54,4 +54,13 @@ if [[ ! -f $build_dir/build.ninja ]]; then
   cmake -S . -B "$build_dir" -G Ninja -DCMAKE_BUILD_TYPE=Release
 fi
 cmake --build "$build_dir" -j "$jobs"
+# The Python module (docs/python.md): a .pth in its interpreter's user site-packages names the
+# build's python folder, so `import robustcap` works without PYTHONPATH.
+python=$(sed -n 's/^Python_EXECUTABLE:[A-Z]*=//p' "$build_dir/CMakeCache.txt")
+if [[ -n $python ]] && compgen -G "$build_dir/python/robustcap*.so" > /dev/null; then
+  site_dir=$("$python" -m site --user-site)
+  mkdir -p "$site_dir"
+  (cd "$build_dir/python" && pwd) > "$site_dir/robustcap-build.pth"
+  echo "setup: $python imports robustcap from $build_dir/python ($site_dir/robustcap-build.pth)"
+fi
 echo "setup: built in $build_dir"

@@ -75,6 +75,14 @@ int run_export(const ExportArgs& a) {
   const std::optional<refine::PosePrior> prior = a.refine ? std::optional(refine::load_pose_prior(a.refine_args.prior)) : std::nullopt;
   const live::Take take = live::read_take(recording, weights, body);
   if (take.subjects.empty()) throw Error(ErrorKind::kValue, a.take + ": expected a take with poses, got none");
+  if (a.refine && a.refine_args.K.empty()) {  // refused before anything is written
+    for (const live::TakeSubject& s : take.subjects) {
+      if (!s.has_camera_K)
+        throw Error(ErrorKind::kMissing, a.take + ": subject " + std::to_string(s.subject) +
+                                             " has no camera intrinsics (its keypoints came on the z = 1 plane); --refine "
+                                             "measures them in pixels: pass --K fx,fy,cx,cy");
+    }
+  }
   fs::create_directories(a.output);
   const std::string name = recording.header.name.empty() ? fs::path(a.take).stem().string() : recording.header.name;
   const int first = static_cast<int>(std::lround(a.from_s * fusion::kNetworkFps));
@@ -92,7 +100,8 @@ int run_export(const ExportArgs& a) {
     const fs::path base = fs::path(a.output) / stem;
     // Named as the file it becomes, so that messages (a missing K for --refine) name it.
     io::NpzFile sensor_file(base.string() + ".sensors.npz");
-    for (const auto& [key, array] : sensor_npz(take, s).entries()) sensor_file.set(key, array);
+    const io::NpzFile arrays = sensor_npz(take, s);
+    for (const auto& [key, array] : arrays.entries()) sensor_file.set(key, array);
     io::write_npz(base.string() + ".sensors.npz", sensor_file);
     fusion::write_result_file(base.string() + ".result.npz", s.live);
     eval::ResultMotionOptions placement;

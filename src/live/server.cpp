@@ -1,6 +1,7 @@
 #include "robustcap/live/server.h"
 
 #include <arpa/inet.h>
+#include <dlfcn.h>
 #include <pthread.h>
 #include <netdb.h>
 #include <netinet/in.h>
@@ -11,6 +12,7 @@
 #include <civetweb.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cctype>
 #include <chrono>
 #include <cmath>
@@ -31,6 +33,20 @@
 #include "robustcap/live/recording.h"
 #include "robustcap/live/vmc.h"
 #include "web_assets.h"
+
+
+// Debian's civetweb gives its worker threads a fixed 100 KiB stack (USE_STACK_SIZE), and glibc
+// carves the static TLS of every loaded library out of each thread's stack: the solver stack the
+// refinement links (OpenBLAS, glog, METIS: about 120 KiB of TLS) leaves civetweb's threads no room,
+// and pthread_create fails with EINVAL ("Cannot create first worker thread"). This definition,
+// which the dynamic linker prefers to libc's for every caller in the process, raises any requested
+// stack below 1 MiB to 1 MiB and forwards to libc's.
+extern "C" int pthread_attr_setstacksize(pthread_attr_t* attr, std::size_t size) noexcept {
+  using Function = int (*)(pthread_attr_t*, std::size_t);
+  static const auto libc = reinterpret_cast<Function>(::dlsym(RTLD_NEXT, "pthread_attr_setstacksize"));
+  constexpr std::size_t kMinimumStack = std::size_t{1} << 20;
+  return libc ? libc(attr, std::max(size, kMinimumStack)) : EINVAL;
+}
 
 namespace robustcap::live {
 namespace {

@@ -138,6 +138,31 @@ TEST_F(TakeCli, ASimulatedTakeExportsToFilesRunAssimpAndInfoRead) {
   EXPECT_NE(amass.output.find("fps: 60"), std::string::npos) << amass.output;
   EXPECT_NE(amass.output.find("lowest_sole_m: 0.0000"), std::string::npos) << "on the floor: " << amass.output;
 
+  // --refine: the refined motion beside the live one, the same as `refine` on the exported files.
+  const fs::path refined = dir_ / "refined";
+  // The simulator sends keypoints on the z = 1 plane, without K: refused before anything is written,
+  // then given its camera (spec 6.7: f = 1000 px, 1920 x 1080).
+  const CliResult no_k = run_cli("take export " + file + " -o " + refined.string() + " --weights " + kWeights.string() + " --refine");
+  EXPECT_EQ(no_k.exit_code, 2) << no_k.output;
+  EXPECT_NE(no_k.output.find("--K"), std::string::npos) << no_k.output;
+  EXPECT_FALSE(fs::exists(refined / "walk_1.sensors.npz"));
+  const std::string K = " --K 1000,1000,960,540";
+  const CliResult rf = run_cli("take export " + file + " -o " + refined.string() + " --weights " + kWeights.string() + " --refine" + K);
+  ASSERT_EQ(rf.exit_code, 0) << rf.output;
+  for (const char* ext : {".sensors.npz", ".result.npz", ".bvh", ".amass.npz", ".refined.result.npz", ".refined.bvh",
+                          ".refined.amass.npz"})
+    ASSERT_TRUE(fs::exists(refined / ("walk_1" + std::string(ext)))) << ext << "\n" << rf.output;
+  EXPECT_NE(rf.output.find("reprojection"), std::string::npos) << rf.output;
+  const std::vector<float> refined_pose = f32(refined / "walk_1.refined.result.npz", "pose");
+  ASSERT_EQ(refined_pose.size(), live_pose.size());
+  EXPECT_FALSE(refined_pose == live_pose) << "the refinement did not move the take";
+  const CliResult again = run_cli("refine -q " + (refined / "walk_1.sensors.npz").string() + " " +
+                                  (refined / "walk_1.result.npz").string() + " -o " + (dir_ / "again.npz").string() + K);
+  ASSERT_EQ(again.exit_code, 0) << again.output;
+  EXPECT_TRUE(f32(dir_ / "again.npz", "pose") == refined_pose);
+  const CliResult refined_amass = run_cli("info " + (refined / "walk_1.refined.amass.npz").string());
+  EXPECT_NE(refined_amass.output.find("frames: " + std::to_string(kClipFrames)), std::string::npos) << refined_amass.output;
+
   // A cut: 0.5 s to 1.5 s is frames 30..89 of the live poses.
   const fs::path cut = dir_ / "cut";
   const CliResult c = run_cli("take export " + file + " -o " + cut.string() + " --weights " + kWeights.string() +
