@@ -64,6 +64,80 @@ bool finite3(const float* v, int n) noexcept {
   return true;
 }
 
+double mean_confidence(const Landmarks& k2) noexcept {
+  double conf_sum = 0;
+  for (const auto& p : k2) conf_sum += static_cast<double>(p[2]);
+  return conf_sum / kNumLandmarks;
+}
+
+double max_contact(const Estimate& e) noexcept { return std::max(e.contact[0], e.contact[1]); }
+
+// Spec §5.4 step 18 on a shifted copy of the landmarks: the exact x/y minimiser at fixed depth,
+// then one Gauss-Newton step in z. `t` moves by each part in turn, as in the original.
+void reprojection_step(const Landmarks& k2, const std::array<Vec3f, kNumLandmarks>& m33, float smooth,
+                       Vec3f& t) noexcept {
+  float ax = 0, bx = 0, by = 0;
+  for (int n = 0; n < kNumLandmarks; ++n) {
+    const Vec3f& m = m33[n];
+    const float p = k2[n][2], z2 = m.z() * m.z();
+    ax += p / z2;
+    bx += p * (-m.x() / z2 + k2[n][0] / m.z());
+    by += p * (-m.y() / z2 + k2[n][1] / m.z());
+  }
+  ax += smooth;
+  const Vec3f dxy(bx / ax, by / ax, 0.0f);
+  t += dxy;
+  float az = 0, bz = 0;
+  for (int n = 0; n < kNumLandmarks; ++n) {
+    const Vec3f m = m33[n] + dxy;
+    const float p = k2[n][2], z2 = m.z() * m.z();
+    az += p * (m.x() * m.x() + m.y() * m.y()) / (z2 * z2);
+    bz += p * ((m.x() / m.z() - k2[n][0]) * m.x() / z2 + (m.y() / m.z() - k2[n][1]) * m.y() / z2);
+  }
+  az += smooth;
+  t += Vec3f(0.0f, 0.0f, bz / az);
+}
+
+// What every phase of one frame reads: the shared model, the options, the frame and the two
+// quantities of step 1 (c and R). Built on the stack by step(); references only.
+struct FrameContext {
+  const MethodWeights& weights;
+  const body::BodyModel& body;
+  const EstimatorOptions& options;
+  const Vec3f& camera_gravity;
+  const SensorFrame& frame;
+  const FrameOptions& frame_options;
+  double c;                   // mean landmark confidence (step 1)
+  const Mat3f& R;             // camera_R_root = the pelvis IMU's bone (step 1)
+  Mat3f Rt;                   // root_R_camera
+};
+
+// Step 13, run only when vision is trusted (c >= conf_hi): jump to or lerp toward p_c.
+void blend_toward_visual_root(const FrameContext& f, Estimate& e, Vec3f& t) noexcept {
+  const EstimatorOptions& o = f.options;
+  e.branches.visual_blend_zone = true;
+  const double k = std::min(1.0, (f.c - o.conf_lo) / (o.conf_hi - o.conf_lo));
+  if (static_cast<double>((e.pc - t).norm()) > o.distance_threshold_m || o.translation_filter > 1) {
+    e.branches.jump = true;
+    t = e.pc;
+  } else {
+    e.branches.blend = true;
+    const double w = o.translation_filter * k;
+    t = t * static_cast<float>(1.0 - w) + e.pc * static_cast<float>(w);
+  }
+}
+
+// Step 15: the known root, or on a first frame the visual one.
+void override_first_frame_root(const FrameContext& f, Estimate& e, Vec3f& t) noexcept {
+  if (f.frame_options.first_tran) {
+    t = *f.frame_options.first_tran;
+    e.branches.override_first_tran = true;
+  } else if (f.frame_options.first_frame) {
+    t = e.pc;
+    e.branches.override_pc = true;
+  }
+}
+
 }  // namespace
 
 struct Estimator::State {
@@ -71,6 +145,29 @@ struct Estimator::State {
     nets.reserve(kNumNets);
     for (int i = 0; i < kNumNets; ++i) nets.emplace_back(w.net(static_cast<Net>(i)));
   }
+
+  // The phases of one frame (spec §5.4), in the order step() runs them. Each reads the scratch
+  // the previous ones left and writes its results into `e`; none allocates.
+  void fill_imu_blocks(const FrameContext& f) noexcept;                          // step 2
+  void run_visual_joints(const FrameContext& f, Estimate& e) noexcept;           // step 5
+  void run_visual_root(const FrameContext& f, Estimate& e) noexcept;             // rnn6, steps 5, 6
+  void run_inertial(const FrameContext& f, Estimate& e) noexcept;                // steps 3, 4
+  void fuse_joints(const FrameContext& f, Estimate& e) noexcept;                 // step 6
+  void predict_pose(const FrameContext& f, Estimate& e) noexcept;                // steps 7, 8
+  void feed_back_into_rnn2(const FrameContext& f, Estimate& e) noexcept;         // step 10
+  Vec3f integrate_root(const FrameContext& f, Estimate& e) noexcept;             // steps 11, 12
+  void correct_floor(const FrameContext& f, Estimate& e, Vec3f& t) noexcept;     // step 14
+  void compute_synthetic_landmarks(const FrameContext& f, Estimate& e, const Vec3f& t) noexcept;  // step 17
+  void run_vision_updater(const FrameContext& f, Estimate& e) noexcept;          // step 19
+
+  // One step of network n on the first in_size floats of `input`, into `output`.
+  void run(const FrameContext& f, Net n, int in_size, Estimate& e) noexcept {
+    nn::step(f.weights.net(n), nets[index(n)], std::span<const float>(input.data(), in_size),
+             std::span<float>(output.data(), net_output_size(n)));
+    ++e.ncalls[index(n)];
+  }
+  void put_imu(const std::array<float, kImuFloats>& imu) noexcept { std::copy(imu.begin(), imu.end(), input.begin()); }
+  std::span<float> input_block(int offset, int size) noexcept { return std::span<float>(input).subspan(offset, size); }
 
   // Sequence state (spec §5.2).
   std::vector<nn::RecurrentState> nets;  // by Net index
@@ -153,284 +250,262 @@ Status Estimator::validate_frame(const SensorFrame& frame, const FrameOptions& f
   return {};
 }
 
-Status Estimator::step(const SensorFrame& frame, const FrameOptions& fo, Estimate& out) noexcept {
-  if (Status v = validate_frame(frame, fo); !v.ok()) return v;
-  State& s = *state_;
-  const EstimatorOptions& o = options_;
-  const auto& nets = *weights_;
-  const Landmarks& k2 = frame.kp2d;
-
-  // Step 1: c as the float64 mean of the float32 confidences.
-  double conf_sum = 0;
-  for (const auto& p : k2) conf_sum += static_cast<double>(p[2]);
-  const double c = conf_sum / kNumLandmarks;
-  const bool visual = c > o.conf_lo || fo.first_frame;
-  // The only input that makes the visual branch ill-defined: a degenerate bbox (rnn4 would see inf).
-  std::span<float> input(s.input);
-  if (visual) {
-    if (!normalise_landmarks(k2, input.subspan(kImuFloats, kLandmarkFloats)))
-      return Status::failure(ErrorKind::kValue,
-                             "kp2d: expected landmarks spanning a non-empty box for the visual branch, got a "
-                             "bbox scale of 0 (all 33 points coincide)");
-  }
-
-  Estimate& e = out;
-  e.branches = Branches{};
-  e.ncalls.fill(0);
-  e.confidence = c;
-  e.has_pc = false;
-  e.k_lerp = 0;
-  auto run = [&](Net n, int in_size) {
-    nn::step(nets.net(n), s.nets[index(n)], std::span<const float>(s.input.data(), in_size),
-             std::span<float>(s.output.data(), net_output_size(n)));
-    ++e.ncalls[index(n)];
-  };
-  const std::span<const float> output(s.output);
-
-  // Step 2: root-frame and camera-frame IMU blocks. R = camera_R_root = the pelvis IMU's bone.
-  const Mat3f& R = frame.R_camera_bone[body::kRootImu];
-  const Mat3f Rt = R.transpose();
+void Estimator::State::fill_imu_blocks(const FrameContext& f) noexcept {
   for (int i = 0; i < kNumImus; ++i) {
-    const Vec3f a_root = Rt * frame.acc_camera[i];
-    const Mat3f o_root = Rt * frame.R_camera_bone[i];
+    const Vec3f a_root = f.Rt * f.frame.acc_camera[i];
+    const Mat3f o_root = f.Rt * f.frame.R_camera_bone[i];
     for (int d = 0; d < 3; ++d) {
-      s.imu_root[3 * i + d] = a_root[d];
-      s.imu_camera[3 * i + d] = frame.acc_camera[i][d];
+      imu_root[3 * i + d] = a_root[d];
+      imu_camera[3 * i + d] = f.frame.acc_camera[i][d];
     }
     for (int r = 0; r < 3; ++r)
       for (int col = 0; col < 3; ++col) {
-        s.imu_root[kAccFloats + 9 * i + 3 * r + col] = o_root(r, col);
-        s.imu_camera[kAccFloats + 9 * i + 3 * r + col] = frame.R_camera_bone[i](r, col);
+        imu_root[kAccFloats + 9 * i + 3 * r + col] = o_root(r, col);
+        imu_camera[kAccFloats + 9 * i + 3 * r + col] = f.frame.R_camera_bone[i](r, col);
       }
   }
-  auto put_imu = [&](const std::array<float, kImuFloats>& imu) { std::copy(imu.begin(), imu.end(), s.input.begin()); };
+}
 
-  // Step 5 first (its normalised landmarks already sit in the input buffer): rnn4 on real data.
-  if (visual) {
-    e.branches.visual = true;
-    put_imu(s.imu_camera);
-    run(Net::kRnn4, net_input_size(Net::kRnn4));
-    get_joints(output, e.j3dc);
-    for (int n = 0; n < kNumBodyJoints; ++n) s.j3dr_v[n] = Rt * e.j3dc[n];
-  }
-  // rnn6 on real data: [a^c, o^c, raw landmarks, rnn4 joints].
-  auto run_rnn6_real = [&] {
-    put_imu(s.imu_camera);
-    put_landmarks(k2, input.subspan(kImuFloats, kLandmarkFloats));
-    put_joints(e.j3dc, input.subspan(kImuFloats + kLandmarkFloats, kJointFloats));
-    run(Net::kRnn6, net_input_size(Net::kRnn6));
-    e.pc = Vec3f(output[0], output[1], output[2]);
-    e.has_pc = true;
-  };
+// Expects the normalised landmarks in the input buffer (step() put them there).
+void Estimator::State::run_visual_joints(const FrameContext& f, Estimate& e) noexcept {
+  e.branches.visual = true;
+  put_imu(imu_camera);
+  run(f, Net::kRnn4, net_input_size(Net::kRnn4), e);
+  get_joints(output, e.j3dc);
+  for (int n = 0; n < kNumBodyJoints; ++n) j3dr_v[n] = f.Rt * e.j3dc[n];
+}
 
-  // Step 3: rnn2 (inertial joints, root frame). The spec's order (rnn2, rnn3, then rnn4) does not
-  // matter: each net has its own state and rnn4 reads no rnn2/rnn3 output.
-  put_imu(s.imu_root);
-  run(Net::kRnn2, net_input_size(Net::kRnn2));
+// rnn6 on real data: [a^c, o^c, raw landmarks, rnn4 joints] -> p_c.
+void Estimator::State::run_visual_root(const FrameContext& f, Estimate& e) noexcept {
+  put_imu(imu_camera);
+  put_landmarks(f.frame.kp2d, input_block(kImuFloats, kLandmarkFloats));
+  put_joints(e.j3dc, input_block(kImuFloats + kLandmarkFloats, kJointFloats));
+  run(f, Net::kRnn6, net_input_size(Net::kRnn6), e);
+  e.pc = Vec3f(output[0], output[1], output[2]);
+  e.has_pc = true;
+}
+
+void Estimator::State::run_inertial(const FrameContext& f, Estimate& e) noexcept {
+  // Step 3: rnn2 (inertial joints, root frame).
+  put_imu(imu_root);
+  run(f, Net::kRnn2, net_input_size(Net::kRnn2), e);
   get_joints(output, e.j3dr_i);
   // Step 4: rnn3 (root velocity / 3, root frame).
-  put_joints(e.j3dr_i, input.subspan(kImuFloats, kJointFloats));
-  run(Net::kRnn3, net_input_size(Net::kRnn3));
+  put_joints(e.j3dr_i, input_block(kImuFloats, kJointFloats));
+  run(f, Net::kRnn3, net_input_size(Net::kRnn3), e);
   e.vr = Vec3f(output[0], output[1], output[2]);
+}
 
-  if (visual && fo.first_frame) {
+// Includes the extra first-frame rnn6 step of step 5, which comes before the fusion's own.
+void Estimator::State::fuse_joints(const FrameContext& f, Estimate& e) noexcept {
+  const EstimatorOptions& o = f.options;
+  if (e.branches.visual && f.frame_options.first_frame) {
     e.branches.rnn6_first_frame = true;
-    run_rnn6_real();
+    run_visual_root(f, e);
   }
-  // Step 6: fusion of the joints.
-  if (c >= o.conf_hi) {
+  if (f.c >= o.conf_hi) {
     e.branches.high = true;
-    e.j3dr = s.j3dr_v;
-    run_rnn6_real();
-  } else if (c > o.conf_lo) {
+    e.j3dr = j3dr_v;
+    run_visual_root(f, e);
+  } else if (f.c > o.conf_lo) {
     e.branches.lerp = true;
-    e.k_lerp = (c - o.conf_lo) / (o.conf_hi - o.conf_lo);
+    e.k_lerp = (f.c - o.conf_lo) / (o.conf_hi - o.conf_lo);
     const float w_inertial = static_cast<float>(1.0 - e.k_lerp), w_visual = static_cast<float>(e.k_lerp);
-    for (int n = 0; n < kNumBodyJoints; ++n) e.j3dr[n] = e.j3dr_i[n] * w_inertial + s.j3dr_v[n] * w_visual;
-    run_rnn6_real();
+    for (int n = 0; n < kNumBodyJoints; ++n) e.j3dr[n] = e.j3dr_i[n] * w_inertial + j3dr_v[n] * w_visual;
+    run_visual_root(f, e);
   } else {
     e.branches.low = true;
     e.j3dr = e.j3dr_i;
   }
+}
 
+void Estimator::State::predict_pose(const FrameContext& f, Estimate& e) noexcept {
   // Step 7: rnn7 (6D global rotations, root frame) and rnn8 (contact).
-  put_imu(s.imu_root);
-  put_joints(e.j3dr, input.subspan(kImuFloats, kJointFloats));
-  run(Net::kRnn7, net_input_size(Net::kRnn7));
-  std::copy_n(s.output.begin(), e.poseg6d.size(), e.poseg6d.begin());
-  run(Net::kRnn8, net_input_size(Net::kRnn8));
+  put_imu(imu_root);
+  put_joints(e.j3dr, input_block(kImuFloats, kJointFloats));
+  run(f, Net::kRnn7, net_input_size(Net::kRnn7), e);
+  std::copy_n(output.begin(), e.poseg6d.size(), e.poseg6d.begin());
+  run(f, Net::kRnn8, net_input_size(Net::kRnn8), e);
   for (int k = 0; k < kNumFeet; ++k) e.contact[k] = sigmoid(output[k]);
 
   // Step 8: root-frame globals -> locals, then L_0 := R.
   for (int j = 0; j < kNumJoints; ++j) {
     math::Vec6f r6d;
     for (int d = 0; d < 6; ++d) r6d[d] = e.poseg6d[6 * j + d];
-    s.root_G[j] = math::r6d_to_matrix<float>(r6d);
+    root_G[j] = math::r6d_to_matrix<float>(r6d);
   }
-  body::inverse_kinematics_rotations(s.root_G, e.local_rotations);
-  e.local_rotations[0] = R;
+  body::inverse_kinematics_rotations(root_G, e.local_rotations);
+  e.local_rotations[0] = f.R;
+}
 
-  // Step 10: one-time feedback of the fused joints into rnn2's state (overwrites this frame's).
-  if (c >= o.conf_hi && o.use_imu_updater && s.first_reach) {
-    s.first_reach = false;
-    put_joints(e.j3dr, input.first(kJointFloats));
-    nn::set_state_from_init_net(nets.net(Net::kRnn2), s.nets[index(Net::kRnn2)],
-                                std::span<const float>(s.input.data(), kJointFloats));
+// One-time feedback of the fused joints into rnn2's state (overwrites this frame's).
+void Estimator::State::feed_back_into_rnn2(const FrameContext& f, Estimate& e) noexcept {
+  if (f.c >= f.options.conf_hi && f.options.use_imu_updater && first_reach) {
+    first_reach = false;
+    put_joints(e.j3dr, input_block(0, kJointFloats));
+    nn::set_state_from_init_net(f.weights.net(Net::kRnn2), nets[index(Net::kRnn2)],
+                                std::span<const float>(input.data(), kJointFloats));
     e.branches.feedback = true;
   }
+}
 
+// Returns the root after the displacement, t of step 12.
+Vec3f Estimator::State::integrate_root(const FrameContext& f, Estimate& e) noexcept {
   // Step 11: feet from the bone FK of the root-frame globals, rotated into the camera frame.
-  body::bone_forward_kinematics(*body_, s.root_G, s.bone_joints);
-  for (int k = 0; k < kNumFeet; ++k) e.pfoot[k] = R * s.bone_joints[kFootJoint[k]];
+  body::bone_forward_kinematics(f.body, root_G, bone_joints);
+  for (int k = 0; k < kNumFeet; ++k) e.pfoot[k] = f.R * bone_joints[kFootJoint[k]];
 
   // Step 12: root displacement from velocity or from the supporting foot.
-  const double max_contact = std::max(e.contact[0], e.contact[1]);
-  if (max_contact < o.contact_threshold || !s.has_last_pfoot) {
+  if (max_contact(e) < f.options.contact_threshold || !has_last_pfoot) {
     e.branches.velocity = true;
-    e.disp = (R * e.vr) * static_cast<float>(kVelocityScale) / kFps;
+    e.disp = (f.R * e.vr) * static_cast<float>(kVelocityScale) / kFps;
   } else {
     e.branches.footlock = true;
     const int support = e.contact[1] > e.contact[0] ? 1 : 0;  // argmax, ties -> left
-    e.disp = s.last_pfoot[support] - e.pfoot[support];
+    e.disp = last_pfoot[support] - e.pfoot[support];
   }
   Vec3f t;
-  if (s.has_last_tran) {
-    t = s.last_tran + e.disp;
+  if (has_last_tran) {
+    t = last_tran + e.disp;
   } else {
     e.branches.tran_from_v = true;
     t = e.disp;
   }
-  e.tran_disp = t;
+  return t;
+}
 
-  // Step 13: blend toward the visual root, only when vision is trusted.
-  if (c >= o.conf_hi) {
-    e.branches.visual_blend_zone = true;
-    const double k = std::min(1.0, (c - o.conf_lo) / (o.conf_hi - o.conf_lo));
-    if (static_cast<double>((e.pc - t).norm()) > o.distance_threshold_m || o.translation_filter > 1) {
-      e.branches.jump = true;
-      t = e.pc;
+// Projections on gravity are vectors; the lower foot has the larger one.
+void Estimator::State::correct_floor(const FrameContext& f, Estimate& e, Vec3f& t) noexcept {
+  const EstimatorOptions& o = f.options;
+  const FrameOptions& fo = f.frame_options;
+  const Vec3f& g = f.camera_gravity;
+  const double contact = max_contact(e);
+  auto project = [&](int k) -> Vec3f { return (e.pfoot[k] + t).dot(g) * g; };
+  if (floor_len < kFloorSamples && !fo.first_frame && !fo.first_tran && contact > o.contact_threshold &&
+      f.c >= o.conf_hi) {
+    const Vec3f q0 = project(0), q1 = project(1);
+    if (q0.norm() < q1.norm()) {
+      floor[floor_len++] = q1;
+      e.branches.floor_collect_p1 = true;
     } else {
-      e.branches.blend = true;
-      const double w = o.translation_filter * k;
-      t = t * static_cast<float>(1.0 - w) + e.pc * static_cast<float>(w);
+      floor[floor_len++] = q0;
+      e.branches.floor_collect_p0 = true;
     }
   }
+  if (floor_len >= kFloorSamples && contact > o.contact_threshold) {
+    const Vec3f q0 = project(0), q1 = project(1);
+    Vec3f mean = Vec3f::Zero();
+    for (int i = kFloorSamples - kFloorMeanSamples; i < kFloorSamples; ++i) mean += floor[i];
+    mean /= static_cast<float>(kFloorMeanSamples);
+    // The else-if is the original's: foot 0 is tried when foot 1 is lower but out of tolerance.
+    if (q0.norm() < q1.norm() && static_cast<double>((mean - q1).norm()) < o.height_tolerance_m) {
+      t += mean - q1;
+      e.branches.floor_fix_p1 = true;
+    } else if (static_cast<double>((mean - q0).norm()) < o.height_tolerance_m) {
+      t += mean - q0;
+      e.branches.floor_fix_p0 = true;
+    }
+  }
+}
+
+// FK of (L, t) and the 33 landmark sites (only those sites are skinned, not the whole mesh); in
+// live mode recomputed every live_update_frequency + 1 frames and cached in between.
+void Estimator::State::compute_synthetic_landmarks(const FrameContext& f, Estimate& e, const Vec3f& t) noexcept {
+  const EstimatorOptions& o = f.options;
+  auto compute = [&] {
+    body::forward_kinematics(f.body, e.local_rotations, t, global, e.jw);
+    body::landmark_positions(f.body, global, e.jw, e.m33);
+    e.branches.mesh_fk = true;
+  };
+  if (!o.live) {
+    compute();
+  } else if (update_vision_count == 0) {
+    compute();
+    cached_m33 = e.m33;
+    cached_jw = e.jw;
+    update_vision_count = o.live_update_frequency;
+  } else {
+    e.m33 = cached_m33;
+    e.jw = cached_jw;
+    --update_vision_count;
+  }
+}
+
+// rnn6 before rnn4 on the synthetic landmarks, confidence 1; outputs discarded except for the
+// record of rnn4's.
+void Estimator::State::run_vision_updater(const FrameContext& f, Estimate& e) noexcept {
+  e.branches.vision_updater = true;
+  for (int n = 0; n < kNumLandmarks; ++n) {
+    const Vec3f& m = e.m33[n];
+    synthetic[n] = {m.x() / m.z(), m.y() / m.z(), 1.0f};
+  }
+  put_imu(imu_camera);
+  put_landmarks(synthetic, input_block(kImuFloats, kLandmarkFloats));
+  for (int n = 0; n < kNumBodyJoints; ++n)
+    for (int d = 0; d < 3; ++d) input[kImuFloats + kLandmarkFloats + 3 * n + d] = e.jw[n + 1][d] - e.jw[0][d];
+  run(f, Net::kRnn6, net_input_size(Net::kRnn6), e);
+  // A synthetic bbox cannot be degenerate unless the body collapsed to a point; then rnn4 keeps
+  // its state rather than swallowing inf.
+  if (normalise_landmarks(synthetic, input_block(kImuFloats, kLandmarkFloats))) {
+    run(f, Net::kRnn4, net_input_size(Net::kRnn4), e);
+    get_joints(output, e.upd_rnn4_out);
+  }
+}
+
+Status Estimator::step(const SensorFrame& frame, const FrameOptions& fo, Estimate& out) noexcept {
+  if (Status v = validate_frame(frame, fo); !v.ok()) return v;
+  State& s = *state_;
+  const EstimatorOptions& o = options_;
+
+  // Step 1: c as the float64 mean of the float32 confidences; R = camera_R_root.
+  const Mat3f& R = frame.R_camera_bone[body::kRootImu];
+  const FrameContext f{*weights_, *body_, o, camera_gravity_, frame, fo, mean_confidence(frame.kp2d), R, R.transpose()};
+  const bool visual = f.c > o.conf_lo || fo.first_frame;
+  // The only input that makes the visual branch ill-defined: a degenerate bbox (rnn4 would see inf).
+  // Checked before any state changes; the normalised landmarks stay in the input buffer for step 5.
+  if (visual && !normalise_landmarks(frame.kp2d, s.input_block(kImuFloats, kLandmarkFloats)))
+    return Status::failure(ErrorKind::kValue,
+                           "kp2d: expected landmarks spanning a non-empty box for the visual branch, got a "
+                           "bbox scale of 0 (all 33 points coincide)");
+
+  Estimate& e = out;
+  e.branches = Branches{};
+  e.ncalls.fill(0);
+  e.confidence = f.c;
+  e.has_pc = false;
+  e.k_lerp = 0;
+
+  // Step 2: root-frame and camera-frame IMU blocks.
+  s.fill_imu_blocks(f);
+  // Step 5 first: the spec's order (rnn2, rnn3, then rnn4) does not matter, each net has its own
+  // state and rnn4 reads no rnn2/rnn3 output.
+  if (visual) s.run_visual_joints(f, e);
+  s.run_inertial(f, e);  // steps 3, 4
+  s.fuse_joints(f, e);   // step 6
+  s.predict_pose(f, e);  // steps 7, 8
+  s.feed_back_into_rnn2(f, e);  // step 10
+
+  Vec3f t = s.integrate_root(f, e);  // steps 11, 12
+  e.tran_disp = t;
+  if (f.c >= o.conf_hi) blend_toward_visual_root(f, e, t);  // step 13
   e.tran_blend = t;
-
-  // Step 14: flat floor. Projections on gravity are vectors; the lower foot has the larger one.
-  if (o.use_flat_floor) {
-    const Vec3f& g = camera_gravity_;
-    auto project = [&](int k) -> Vec3f { return (e.pfoot[k] + t).dot(g) * g; };
-    if (s.floor_len < kFloorSamples && !fo.first_frame && !fo.first_tran && max_contact > o.contact_threshold &&
-        c >= o.conf_hi) {
-      const Vec3f q0 = project(0), q1 = project(1);
-      if (q0.norm() < q1.norm()) {
-        s.floor[s.floor_len++] = q1;
-        e.branches.floor_collect_p1 = true;
-      } else {
-        s.floor[s.floor_len++] = q0;
-        e.branches.floor_collect_p0 = true;
-      }
-    }
-    if (s.floor_len >= kFloorSamples && max_contact > o.contact_threshold) {
-      const Vec3f q0 = project(0), q1 = project(1);
-      Vec3f f = Vec3f::Zero();
-      for (int i = kFloorSamples - kFloorMeanSamples; i < kFloorSamples; ++i) f += s.floor[i];
-      f /= static_cast<float>(kFloorMeanSamples);
-      // The else-if is the original's: foot 0 is tried when foot 1 is lower but out of tolerance.
-      if (q0.norm() < q1.norm() && static_cast<double>((f - q1).norm()) < o.height_tolerance_m) {
-        t += f - q1;
-        e.branches.floor_fix_p1 = true;
-      } else if (static_cast<double>((f - q0).norm()) < o.height_tolerance_m) {
-        t += f - q0;
-        e.branches.floor_fix_p0 = true;
-      }
-    }
-  }
+  if (o.use_flat_floor) s.correct_floor(f, e, t);  // step 14
   e.tran_floor = t;
-
-  // Step 15: first-frame override.
-  if (fo.first_tran) {
-    t = *fo.first_tran;
-    e.branches.override_first_tran = true;
-  } else if (fo.first_frame) {
-    t = e.pc;
-    e.branches.override_pc = true;
-  }
+  override_first_frame_root(f, e, t);  // step 15
   e.tran_override = t;
   // Step 16.
   s.last_pfoot = e.pfoot;
   s.has_last_pfoot = true;
 
-  // Step 17: synthetic landmarks of the estimate: FK of (L, t) and the 33 landmark sites (only
-  // those sites are skinned, not the whole mesh).
-  const bool need_synthetic = o.use_reprojection || o.use_vision_updater;
-  if (need_synthetic) {
-    auto compute = [&] {
-      body::forward_kinematics(*body_, e.local_rotations, t, s.global, e.jw);
-      body::landmark_positions(*body_, s.global, e.jw, e.m33);
-      e.branches.mesh_fk = true;
-    };
-    if (!o.live) {
-      compute();
-    } else if (s.update_vision_count == 0) {
-      compute();
-      s.cached_m33 = e.m33;
-      s.cached_jw = e.jw;
-      s.update_vision_count = o.live_update_frequency;
-    } else {
-      e.m33 = s.cached_m33;
-      e.jw = s.cached_jw;
-      --s.update_vision_count;
-    }
-  }
-
-  // Step 18: closed-form reprojection translation step, on a shifted copy of the landmarks.
-  if (o.use_reprojection && c > o.conf_lo) {
+  if (o.use_reprojection || o.use_vision_updater) s.compute_synthetic_landmarks(f, e, t);  // step 17
+  if (o.use_reprojection && f.c > o.conf_lo) {  // step 18
     e.branches.reproj = true;
-    const float smooth = static_cast<float>(o.reprojection_smooth);
-    float ax = 0, bx = 0, by = 0;
-    for (int n = 0; n < kNumLandmarks; ++n) {
-      const Vec3f& m = e.m33[n];
-      const float p = k2[n][2], z2 = m.z() * m.z();
-      ax += p / z2;
-      bx += p * (-m.x() / z2 + k2[n][0] / m.z());
-      by += p * (-m.y() / z2 + k2[n][1] / m.z());
-    }
-    ax += smooth;
-    const Vec3f dxy(bx / ax, by / ax, 0.0f);
-    t += dxy;
-    float az = 0, bz = 0;
-    for (int n = 0; n < kNumLandmarks; ++n) {
-      const Vec3f m = e.m33[n] + dxy;
-      const float p = k2[n][2], z2 = m.z() * m.z();
-      az += p * (m.x() * m.x() + m.y() * m.y()) / (z2 * z2);
-      bz += p * ((m.x() / m.z() - k2[n][0]) * m.x() / z2 + (m.y() / m.z() - k2[n][1]) * m.y() / z2);
-    }
-    az += smooth;
-    t += Vec3f(0.0f, 0.0f, bz / az);
+    reprojection_step(frame.kp2d, e.m33, static_cast<float>(o.reprojection_smooth), t);
   }
   e.tran_reproj = t;
-
-  // Step 19: vision updater, rnn6 before rnn4, synthetic confidence 1.
-  if (o.use_vision_updater && c <= o.conf_lo && (!o.live || s.update_vision_count == o.live_update_frequency)) {
-    e.branches.vision_updater = true;
-    for (int n = 0; n < kNumLandmarks; ++n) {
-      const Vec3f& m = e.m33[n];
-      s.synthetic[n] = {m.x() / m.z(), m.y() / m.z(), 1.0f};
-    }
-    put_imu(s.imu_camera);
-    put_landmarks(s.synthetic, input.subspan(kImuFloats, kLandmarkFloats));
-    for (int n = 0; n < kNumBodyJoints; ++n)
-      for (int d = 0; d < 3; ++d) s.input[kImuFloats + kLandmarkFloats + 3 * n + d] = e.jw[n + 1][d] - e.jw[0][d];
-    run(Net::kRnn6, net_input_size(Net::kRnn6));
-    // A synthetic bbox cannot be degenerate unless the body collapsed to a point; then rnn4 keeps
-    // its state rather than swallowing inf.
-    if (normalise_landmarks(s.synthetic, input.subspan(kImuFloats, kLandmarkFloats))) {
-      run(Net::kRnn4, net_input_size(Net::kRnn4));
-      get_joints(output, e.upd_rnn4_out);
-    }
-  }
+  // Step 19: keeps rnn4 and rnn6 warm while vision is unusable.
+  if (o.use_vision_updater && f.c <= o.conf_lo && (!o.live || s.update_vision_count == o.live_update_frequency))
+    s.run_vision_updater(f, e);
 
   // Step 20.
   s.last_tran = t;
