@@ -74,11 +74,11 @@ double max_contact(const Estimate& e) noexcept { return std::max(e.contact[0], e
 
 // Spec §5.4 step 18 on a shifted copy of the landmarks: the exact x/y minimiser at fixed depth,
 // then one Gauss-Newton step in z. `t` moves by each part in turn, as in the original.
-void reprojection_step(const Landmarks& k2, const std::array<Vec3f, kNumLandmarks>& m33, float smooth,
+void reprojection_step(const Landmarks& k2, const std::array<Vec3f, kNumLandmarks>& landmarks_camera, float smooth,
                        Vec3f& t) noexcept {
   float ax = 0, bx = 0, by = 0;
   for (int n = 0; n < kNumLandmarks; ++n) {
-    const Vec3f& m = m33[n];
+    const Vec3f& m = landmarks_camera[n];
     const float p = k2[n][2], z2 = m.z() * m.z();
     ax += p / z2;
     bx += p * (-m.x() / z2 + k2[n][0] / m.z());
@@ -89,7 +89,7 @@ void reprojection_step(const Landmarks& k2, const std::array<Vec3f, kNumLandmark
   t += dxy;
   float az = 0, bz = 0;
   for (int n = 0; n < kNumLandmarks; ++n) {
-    const Vec3f m = m33[n] + dxy;
+    const Vec3f m = landmarks_camera[n] + dxy;
     const float p = k2[n][2], z2 = m.z() * m.z();
     az += p * (m.x() * m.x() + m.y() * m.y()) / (z2 * z2);
     bz += p * ((m.x() / m.z() - k2[n][0]) * m.x() / z2 + (m.y() / m.z() - k2[n][1]) * m.y() / z2);
@@ -117,13 +117,13 @@ void blend_toward_visual_root(const FrameContext& f, Estimate& e, Vec3f& t) noex
   const EstimatorOptions& o = f.options;
   e.branches.visual_blend_zone = true;
   const double k = std::min(1.0, (f.c - o.conf_lo) / (o.conf_hi - o.conf_lo));
-  if (static_cast<double>((e.pc - t).norm()) > o.distance_threshold_m || o.translation_filter > 1) {
+  if (static_cast<double>((e.visual_root_camera - t).norm()) > o.distance_threshold_m || o.translation_filter > 1) {
     e.branches.jump = true;
-    t = e.pc;
+    t = e.visual_root_camera;
   } else {
     e.branches.blend = true;
     const double w = o.translation_filter * k;
-    t = t * static_cast<float>(1.0 - w) + e.pc * static_cast<float>(w);
+    t = t * static_cast<float>(1.0 - w) + e.visual_root_camera * static_cast<float>(w);
   }
 }
 
@@ -133,7 +133,7 @@ void override_first_frame_root(const FrameContext& f, Estimate& e, Vec3f& t) noe
     t = *f.frame_options.first_tran;
     e.branches.override_first_tran = true;
   } else if (f.frame_options.first_frame) {
-    t = e.pc;
+    t = e.visual_root_camera;
     e.branches.override_pc = true;
   }
 }
@@ -164,15 +164,15 @@ struct Estimator::State {
   void run(const FrameContext& f, Net n, int in_size, Estimate& e) noexcept {
     nn::step(f.weights.net(n), nets[index(n)], std::span<const float>(input.data(), in_size),
              std::span<float>(output.data(), net_output_size(n)));
-    ++e.ncalls[index(n)];
+    ++e.net_steps[index(n)];
   }
   void put_imu(const std::array<float, kImuFloats>& imu) noexcept { std::copy(imu.begin(), imu.end(), input.begin()); }
   std::span<float> input_block(int offset, int size) noexcept { return std::span<float>(input).subspan(offset, size); }
 
   // Sequence state (spec §5.2).
   std::vector<nn::RecurrentState> nets;  // by Net index
-  bool has_last_pfoot = false;
-  std::array<Vec3f, kNumFeet> last_pfoot = math::zero_vectors<kNumFeet>();
+  bool has_last_foot_offsets = false;
+  std::array<Vec3f, kNumFeet> last_foot_offsets = math::zero_vectors<kNumFeet>();
   bool has_last_tran = false;
   Vec3f last_tran = Vec3f::Zero();
   std::array<Vec3f, kFloorSamples> floor = math::zero_vectors<kFloorSamples>();
@@ -180,15 +180,15 @@ struct Estimator::State {
   bool first_reach = true;
   // Live mode, kept across reset() like the original's class-level counter.
   int update_vision_count = 0;
-  std::array<Vec3f, kNumLandmarks> cached_m33 = math::zero_vectors<kNumLandmarks>();
-  std::array<Vec3f, kNumJoints> cached_jw = math::zero_vectors<kNumJoints>();
+  std::array<Vec3f, kNumLandmarks> cached_landmarks = math::zero_vectors<kNumLandmarks>();
+  std::array<Vec3f, kNumJoints> cached_joints = math::zero_vectors<kNumJoints>();
 
   // Scratch, sized once.
   std::array<float, kImuFloats> imu_root{};    // [a^r, o^r]
   std::array<float, kImuFloats> imu_camera{};  // [a^c, o^c]
   std::array<float, 240> input{};              // the largest net input (rnn6)
   std::array<float, 144> output{};             // the largest net output (rnn7)
-  std::array<Vec3f, kNumBodyJoints> j3dr_v = math::zero_vectors<kNumBodyJoints>();
+  std::array<Vec3f, kNumBodyJoints> visual_joints_root = math::zero_vectors<kNumBodyJoints>();
   std::array<Mat3f, kNumJoints> root_G = math::identity_matrices<kNumJoints>();      // rnn7 globals, root frame
   std::array<Mat3f, kNumJoints> global = math::identity_matrices<kNumJoints>();      // mesh FK globals, camera frame
   std::array<Vec3f, kNumJoints> bone_joints = math::zero_vectors<kNumJoints>();
@@ -208,7 +208,7 @@ Estimator& Estimator::operator=(Estimator&&) noexcept = default;
 void Estimator::reset() noexcept {
   State& s = *state_;
   for (auto& n : s.nets) n.reset();
-  s.has_last_pfoot = false;
+  s.has_last_foot_offsets = false;
   s.has_last_tran = false;
   s.floor_len = 0;
   s.first_reach = true;
@@ -271,29 +271,29 @@ void Estimator::State::run_visual_joints(const FrameContext& f, Estimate& e) noe
   e.branches.visual = true;
   put_imu(imu_camera);
   run(f, Net::kRnn4, net_input_size(Net::kRnn4), e);
-  get_joints(output, e.j3dc);
-  for (int n = 0; n < kNumBodyJoints; ++n) j3dr_v[n] = f.Rt * e.j3dc[n];
+  get_joints(output, e.visual_joints_camera);
+  for (int n = 0; n < kNumBodyJoints; ++n) visual_joints_root[n] = f.Rt * e.visual_joints_camera[n];
 }
 
 // rnn6 on real data: [a^c, o^c, raw landmarks, rnn4 joints] -> p_c.
 void Estimator::State::run_visual_root(const FrameContext& f, Estimate& e) noexcept {
   put_imu(imu_camera);
   put_landmarks(f.frame.kp2d, input_block(kImuFloats, kLandmarkFloats));
-  put_joints(e.j3dc, input_block(kImuFloats + kLandmarkFloats, kJointFloats));
+  put_joints(e.visual_joints_camera, input_block(kImuFloats + kLandmarkFloats, kJointFloats));
   run(f, Net::kRnn6, net_input_size(Net::kRnn6), e);
-  e.pc = Vec3f(output[0], output[1], output[2]);
-  e.has_pc = true;
+  e.visual_root_camera = Vec3f(output[0], output[1], output[2]);
+  e.has_visual_root = true;
 }
 
 void Estimator::State::run_inertial(const FrameContext& f, Estimate& e) noexcept {
   // Step 3: rnn2 (inertial joints, root frame).
   put_imu(imu_root);
   run(f, Net::kRnn2, net_input_size(Net::kRnn2), e);
-  get_joints(output, e.j3dr_i);
+  get_joints(output, e.inertial_joints_root);
   // Step 4: rnn3 (root velocity / 3, root frame).
-  put_joints(e.j3dr_i, input_block(kImuFloats, kJointFloats));
+  put_joints(e.inertial_joints_root, input_block(kImuFloats, kJointFloats));
   run(f, Net::kRnn3, net_input_size(Net::kRnn3), e);
-  e.vr = Vec3f(output[0], output[1], output[2]);
+  e.root_velocity_div3_root = Vec3f(output[0], output[1], output[2]);
 }
 
 // Includes the extra first-frame rnn6 step of step 5, which comes before the fusion's own.
@@ -305,33 +305,33 @@ void Estimator::State::fuse_joints(const FrameContext& f, Estimate& e) noexcept 
   }
   if (f.c >= o.conf_hi) {
     e.branches.high = true;
-    e.j3dr = j3dr_v;
+    e.fused_joints_root = visual_joints_root;
     run_visual_root(f, e);
   } else if (f.c > o.conf_lo) {
     e.branches.lerp = true;
-    e.k_lerp = (f.c - o.conf_lo) / (o.conf_hi - o.conf_lo);
-    const float w_inertial = static_cast<float>(1.0 - e.k_lerp), w_visual = static_cast<float>(e.k_lerp);
-    for (int n = 0; n < kNumBodyJoints; ++n) e.j3dr[n] = e.j3dr_i[n] * w_inertial + j3dr_v[n] * w_visual;
+    e.visual_weight = (f.c - o.conf_lo) / (o.conf_hi - o.conf_lo);
+    const float w_inertial = static_cast<float>(1.0 - e.visual_weight), w_visual = static_cast<float>(e.visual_weight);
+    for (int n = 0; n < kNumBodyJoints; ++n) e.fused_joints_root[n] = e.inertial_joints_root[n] * w_inertial + visual_joints_root[n] * w_visual;
     run_visual_root(f, e);
   } else {
     e.branches.low = true;
-    e.j3dr = e.j3dr_i;
+    e.fused_joints_root = e.inertial_joints_root;
   }
 }
 
 void Estimator::State::predict_pose(const FrameContext& f, Estimate& e) noexcept {
   // Step 7: rnn7 (6D global rotations, root frame) and rnn8 (contact).
   put_imu(imu_root);
-  put_joints(e.j3dr, input_block(kImuFloats, kJointFloats));
+  put_joints(e.fused_joints_root, input_block(kImuFloats, kJointFloats));
   run(f, Net::kRnn7, net_input_size(Net::kRnn7), e);
-  std::copy_n(output.begin(), e.poseg6d.size(), e.poseg6d.begin());
+  std::copy_n(output.begin(), e.global_6d_root.size(), e.global_6d_root.begin());
   run(f, Net::kRnn8, net_input_size(Net::kRnn8), e);
   for (int k = 0; k < kNumFeet; ++k) e.contact[k] = sigmoid(output[k]);
 
   // Step 8: root-frame globals -> locals, then L_0 := R.
   for (int j = 0; j < kNumJoints; ++j) {
     math::Vec6f r6d;
-    for (int d = 0; d < 6; ++d) r6d[d] = e.poseg6d[6 * j + d];
+    for (int d = 0; d < 6; ++d) r6d[d] = e.global_6d_root[6 * j + d];
     root_G[j] = math::r6d_to_matrix<float>(r6d);
   }
   body::inverse_kinematics_rotations(root_G, e.local_rotations);
@@ -342,7 +342,7 @@ void Estimator::State::predict_pose(const FrameContext& f, Estimate& e) noexcept
 void Estimator::State::feed_back_into_rnn2(const FrameContext& f, Estimate& e) noexcept {
   if (f.c >= f.options.conf_hi && f.options.use_imu_updater && first_reach) {
     first_reach = false;
-    put_joints(e.j3dr, input_block(0, kJointFloats));
+    put_joints(e.fused_joints_root, input_block(0, kJointFloats));
     nn::set_state_from_init_net(f.weights.net(Net::kRnn2), nets[index(Net::kRnn2)],
                                 std::span<const float>(input.data(), kJointFloats));
     e.branches.feedback = true;
@@ -353,23 +353,23 @@ void Estimator::State::feed_back_into_rnn2(const FrameContext& f, Estimate& e) n
 Vec3f Estimator::State::integrate_root(const FrameContext& f, Estimate& e) noexcept {
   // Step 11: feet from the bone FK of the root-frame globals, rotated into the camera frame.
   body::bone_forward_kinematics(f.body, root_G, bone_joints);
-  for (int k = 0; k < kNumFeet; ++k) e.pfoot[k] = f.R * bone_joints[kFootJoint[k]];
+  for (int k = 0; k < kNumFeet; ++k) e.foot_offsets_camera[k] = f.R * bone_joints[kFootJoint[k]];
 
   // Step 12: root displacement from velocity or from the supporting foot.
-  if (max_contact(e) < f.options.contact_threshold || !has_last_pfoot) {
+  if (max_contact(e) < f.options.contact_threshold || !has_last_foot_offsets) {
     e.branches.velocity = true;
-    e.disp = (f.R * e.vr) * static_cast<float>(kVelocityScale) / kFps;
+    e.root_displacement_camera = (f.R * e.root_velocity_div3_root) * static_cast<float>(kVelocityScale) / kFps;
   } else {
     e.branches.footlock = true;
     const int support = e.contact[1] > e.contact[0] ? 1 : 0;  // argmax, ties -> left
-    e.disp = last_pfoot[support] - e.pfoot[support];
+    e.root_displacement_camera = last_foot_offsets[support] - e.foot_offsets_camera[support];
   }
   Vec3f t;
   if (has_last_tran) {
-    t = last_tran + e.disp;
+    t = last_tran + e.root_displacement_camera;
   } else {
     e.branches.tran_from_v = true;
-    t = e.disp;
+    t = e.root_displacement_camera;
   }
   return t;
 }
@@ -380,7 +380,7 @@ void Estimator::State::correct_floor(const FrameContext& f, Estimate& e, Vec3f& 
   const FrameOptions& fo = f.frame_options;
   const Vec3f& g = f.camera_gravity;
   const double contact = max_contact(e);
-  auto project = [&](int k) -> Vec3f { return (e.pfoot[k] + t).dot(g) * g; };
+  auto project = [&](int k) -> Vec3f { return (e.foot_offsets_camera[k] + t).dot(g) * g; };
   if (floor_len < kFloorSamples && !fo.first_frame && !fo.first_tran && contact > o.contact_threshold &&
       f.c >= o.conf_hi) {
     const Vec3f q0 = project(0), q1 = project(1);
@@ -413,20 +413,20 @@ void Estimator::State::correct_floor(const FrameContext& f, Estimate& e, Vec3f& 
 void Estimator::State::compute_synthetic_landmarks(const FrameContext& f, Estimate& e, const Vec3f& t) noexcept {
   const EstimatorOptions& o = f.options;
   auto compute = [&] {
-    body::forward_kinematics(f.body, e.local_rotations, t, global, e.jw);
-    body::landmark_positions(f.body, global, e.jw, e.m33);
+    body::forward_kinematics(f.body, e.local_rotations, t, global, e.synthetic_joints_camera);
+    body::landmark_positions(f.body, global, e.synthetic_joints_camera, e.synthetic_landmarks_camera);
     e.branches.mesh_fk = true;
   };
   if (!o.live) {
     compute();
   } else if (update_vision_count == 0) {
     compute();
-    cached_m33 = e.m33;
-    cached_jw = e.jw;
+    cached_landmarks = e.synthetic_landmarks_camera;
+    cached_joints = e.synthetic_joints_camera;
     update_vision_count = o.live_update_frequency;
   } else {
-    e.m33 = cached_m33;
-    e.jw = cached_jw;
+    e.synthetic_landmarks_camera = cached_landmarks;
+    e.synthetic_joints_camera = cached_joints;
     --update_vision_count;
   }
 }
@@ -436,19 +436,19 @@ void Estimator::State::compute_synthetic_landmarks(const FrameContext& f, Estima
 void Estimator::State::run_vision_updater(const FrameContext& f, Estimate& e) noexcept {
   e.branches.vision_updater = true;
   for (int n = 0; n < kNumLandmarks; ++n) {
-    const Vec3f& m = e.m33[n];
+    const Vec3f& m = e.synthetic_landmarks_camera[n];
     synthetic[n] = {m.x() / m.z(), m.y() / m.z(), 1.0f};
   }
   put_imu(imu_camera);
   put_landmarks(synthetic, input_block(kImuFloats, kLandmarkFloats));
   for (int n = 0; n < kNumBodyJoints; ++n)
-    for (int d = 0; d < 3; ++d) input[kImuFloats + kLandmarkFloats + 3 * n + d] = e.jw[n + 1][d] - e.jw[0][d];
+    for (int d = 0; d < 3; ++d) input[kImuFloats + kLandmarkFloats + 3 * n + d] = e.synthetic_joints_camera[n + 1][d] - e.synthetic_joints_camera[0][d];
   run(f, Net::kRnn6, net_input_size(Net::kRnn6), e);
   // A synthetic bbox cannot be degenerate unless the body collapsed to a point; then rnn4 keeps
   // its state rather than swallowing inf.
   if (normalise_landmarks(synthetic, input_block(kImuFloats, kLandmarkFloats))) {
     run(f, Net::kRnn4, net_input_size(Net::kRnn4), e);
-    get_joints(output, e.upd_rnn4_out);
+    get_joints(output, e.updater_visual_joints_camera);
   }
 }
 
@@ -470,10 +470,10 @@ Status Estimator::step(const SensorFrame& frame, const FrameOptions& fo, Estimat
 
   Estimate& e = out;
   e.branches = Branches{};
-  e.ncalls.fill(0);
+  e.net_steps.fill(0);
   e.confidence = f.c;
-  e.has_pc = false;
-  e.k_lerp = 0;
+  e.has_visual_root = false;
+  e.visual_weight = 0;
 
   // Step 2: root-frame and camera-frame IMU blocks.
   s.fill_imu_blocks(f);
@@ -486,23 +486,23 @@ Status Estimator::step(const SensorFrame& frame, const FrameOptions& fo, Estimat
   s.feed_back_into_rnn2(f, e);  // step 10
 
   Vec3f t = s.integrate_root(f, e);  // steps 11, 12
-  e.tran_disp = t;
+  e.root_after_displacement = t;
   if (f.c >= o.conf_hi) blend_toward_visual_root(f, e, t);  // step 13
-  e.tran_blend = t;
+  e.root_after_blend = t;
   if (o.use_flat_floor) s.correct_floor(f, e, t);  // step 14
-  e.tran_floor = t;
+  e.root_after_floor = t;
   override_first_frame_root(f, e, t);  // step 15
-  e.tran_override = t;
+  e.root_after_override = t;
   // Step 16.
-  s.last_pfoot = e.pfoot;
-  s.has_last_pfoot = true;
+  s.last_foot_offsets = e.foot_offsets_camera;
+  s.has_last_foot_offsets = true;
 
   if (o.use_reprojection || o.use_vision_updater) s.compute_synthetic_landmarks(f, e, t);  // step 17
   if (o.use_reprojection && f.c > o.conf_lo) {  // step 18
     e.branches.reproj = true;
-    reprojection_step(frame.kp2d, e.m33, static_cast<float>(o.reprojection_smooth), t);
+    reprojection_step(frame.kp2d, e.synthetic_landmarks_camera, static_cast<float>(o.reprojection_smooth), t);
   }
-  e.tran_reproj = t;
+  e.root_after_reprojection = t;
   // Step 19: keeps rnn4 and rnn6 warm while vision is unusable.
   if (o.use_vision_updater && f.c <= o.conf_lo && (!o.live || s.update_vision_count == o.live_update_frequency))
     s.run_vision_updater(f, e);
@@ -511,7 +511,7 @@ Status Estimator::step(const SensorFrame& frame, const FrameOptions& fo, Estimat
   s.last_tran = t;
   s.has_last_tran = true;
   e.p_camera_root = t;
-  e.floor_len = s.floor_len;
+  e.floor_samples = s.floor_len;
   return {};
 }
 

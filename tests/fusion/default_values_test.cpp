@@ -22,13 +22,13 @@ TEST(DefaultValues, SensorFrameStartsAtRestWithZeroAcceleration) {
 TEST(DefaultValues, EstimateStartsAtIdentityAndZero) {
   OverGarbage<fusion::Estimate> e;
   expect_all_identity(e->local_rotations, "local_rotations");
-  expect_all_zero(e->j3dr_i, "j3dr_i");
-  expect_all_zero(e->j3dc, "j3dc");
-  expect_all_zero(e->j3dr, "j3dr");
-  expect_all_zero(e->pfoot, "pfoot");
-  expect_all_zero(e->m33, "m33");
-  expect_all_zero(e->jw, "jw");
-  expect_all_zero(e->upd_rnn4_out, "upd_rnn4_out");
+  expect_all_zero(e->inertial_joints_root, "inertial_joints_root");
+  expect_all_zero(e->visual_joints_camera, "visual_joints_camera");
+  expect_all_zero(e->fused_joints_root, "fused_joints_root");
+  expect_all_zero(e->foot_offsets_camera, "foot_offsets_camera");
+  expect_all_zero(e->synthetic_landmarks_camera, "synthetic_landmarks_camera");
+  expect_all_zero(e->synthetic_joints_camera, "synthetic_joints_camera");
+  expect_all_zero(e->updater_visual_joints_camera, "updater_visual_joints_camera");
   EXPECT_TRUE(e->p_camera_root.isZero(0.0f));
 }
 

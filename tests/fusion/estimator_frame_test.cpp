@@ -26,7 +26,7 @@ void expect_same(const Estimate& a, const Estimate& b, int t) {
   ASSERT_EQ(a.p_camera_root, b.p_camera_root) << "frame " << t;
   for (int j = 0; j < 24; ++j) ASSERT_EQ(a.local_rotations[j], b.local_rotations[j]) << "frame " << t;
   ASSERT_EQ(a.contact, b.contact);
-  ASSERT_EQ(a.floor_len, b.floor_len);
+  ASSERT_EQ(a.floor_samples, b.floor_samples);
 }
 
 // Runs the sequence twice: once clean, once with `corrupt` applied to a copy of frame `bad_at`

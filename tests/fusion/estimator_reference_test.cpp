@@ -94,27 +94,27 @@ void run_sequence(const MethodWeights& weights, const body::BodyModel& body, con
     cmp.floats("pose", t, 24 * 9, kRootFrameTol, [&](int i) { return e.local_rotations[i / 9](i % 9 / 3, i % 3); });
     cmp.floats("tran", t, 3, kCameraFrameTol, [&](int i) { return e.p_camera_root[i]; });
     cmp.floats("contact", t, 2, kRootFrameTol, [&](int i) { return e.contact[i]; });
-    cmp.floats("j3dr_i", t, 69, kRootFrameTol, [&](int i) { return e.j3dr_i[i / 3][i % 3]; });
-    cmp.floats("vr", t, 3, kRootFrameTol, [&](int i) { return e.vr[i]; });
-    cmp.floats("j3dr", t, 69, kRootFrameTol, [&](int i) { return e.j3dr[i / 3][i % 3]; });
-    cmp.floats("poseg6d", t, 144, kRootFrameTol, [&](int i) { return e.poseg6d[i]; });
-    cmp.floats("pfoot", t, 6, kRootFrameTol, [&](int i) { return e.pfoot[i / 3][i % 3]; });
-    cmp.floats("disp", t, 3, kRootFrameTol, [&](int i) { return e.disp[i]; });
-    cmp.floats("tran_disp", t, 3, kCameraFrameTol, [&](int i) { return e.tran_disp[i]; });
-    cmp.floats("tran_blend", t, 3, kCameraFrameTol, [&](int i) { return e.tran_blend[i]; });
-    cmp.floats("tran_floor", t, 3, kCameraFrameTol, [&](int i) { return e.tran_floor[i]; });
-    cmp.floats("tran_override", t, 3, kCameraFrameTol, [&](int i) { return e.tran_override[i]; });
-    cmp.floats("tran_reproj", t, 3, kCameraFrameTol, [&](int i) { return e.tran_reproj[i]; });
-    cmp.floats("m33", t, 99, kCameraFrameTol, [&](int i) { return e.m33[i / 3][i % 3]; });
-    cmp.floats("jw", t, 72, kCameraFrameTol, [&](int i) { return e.jw[i / 3][i % 3]; });
+    cmp.floats("j3dr_i", t, 69, kRootFrameTol, [&](int i) { return e.inertial_joints_root[i / 3][i % 3]; });
+    cmp.floats("vr", t, 3, kRootFrameTol, [&](int i) { return e.root_velocity_div3_root[i]; });
+    cmp.floats("j3dr", t, 69, kRootFrameTol, [&](int i) { return e.fused_joints_root[i / 3][i % 3]; });
+    cmp.floats("poseg6d", t, 144, kRootFrameTol, [&](int i) { return e.global_6d_root[i]; });
+    cmp.floats("pfoot", t, 6, kRootFrameTol, [&](int i) { return e.foot_offsets_camera[i / 3][i % 3]; });
+    cmp.floats("disp", t, 3, kRootFrameTol, [&](int i) { return e.root_displacement_camera[i]; });
+    cmp.floats("tran_disp", t, 3, kCameraFrameTol, [&](int i) { return e.root_after_displacement[i]; });
+    cmp.floats("tran_blend", t, 3, kCameraFrameTol, [&](int i) { return e.root_after_blend[i]; });
+    cmp.floats("tran_floor", t, 3, kCameraFrameTol, [&](int i) { return e.root_after_floor[i]; });
+    cmp.floats("tran_override", t, 3, kCameraFrameTol, [&](int i) { return e.root_after_override[i]; });
+    cmp.floats("tran_reproj", t, 3, kCameraFrameTol, [&](int i) { return e.root_after_reprojection[i]; });
+    cmp.floats("m33", t, 99, kCameraFrameTol, [&](int i) { return e.synthetic_landmarks_camera[i / 3][i % 3]; });
+    cmp.floats("jw", t, 72, kCameraFrameTol, [&](int i) { return e.synthetic_joints_camera[i / 3][i % 3]; });
     ASSERT_EQ(b.visual, !cmp.is_nan("j3dc", t, 69));
-    if (b.visual) cmp.floats("j3dc", t, 69, kRootFrameTol, [&](int i) { return e.j3dc[i / 3][i % 3]; });
-    ASSERT_EQ(e.has_pc, !cmp.is_nan("pc", t, 3));
-    if (e.has_pc) cmp.floats("pc", t, 3, kCameraFrameTol, [&](int i) { return e.pc[i]; });
+    if (b.visual) cmp.floats("j3dc", t, 69, kRootFrameTol, [&](int i) { return e.visual_joints_camera[i / 3][i % 3]; });
+    ASSERT_EQ(e.has_visual_root, !cmp.is_nan("pc", t, 3));
+    if (e.has_visual_root) cmp.floats("pc", t, 3, kCameraFrameTol, [&](int i) { return e.visual_root_camera[i]; });
     // k_lerp: the reference derives it from the float32 torch mean, here from the float64 mean.
-    if (b.lerp) cmp.floats("k_lerp", t, 1, 1e-5, [&](int) { return e.k_lerp; });
+    if (b.lerp) cmp.floats("k_lerp", t, 1, 1e-5, [&](int) { return e.visual_weight; });
     if (b.vision_updater)
-      cmp.floats("upd_rnn4_out", t, 69, kRootFrameTol, [&](int i) { return e.upd_rnn4_out[i / 3][i % 3]; });
+      cmp.floats("upd_rnn4_out", t, 69, kRootFrameTol, [&](int i) { return e.updater_visual_joints_camera[i / 3][i % 3]; });
 
     const std::pair<const char*, bool> flags[] = {
         {"br_visual", b.visual}, {"br_rnn6_first_frame", b.rnn6_first_frame}, {"br_high", b.high},
@@ -129,9 +129,9 @@ void run_sequence(const MethodWeights& weights, const body::BodyModel& body, con
     const std::pair<const char*, Net> calls[] = {{"ncalls_rnn2", Net::kRnn2}, {"ncalls_rnn3", Net::kRnn3},
                                                  {"ncalls_rnn4", Net::kRnn4}, {"ncalls_rnn6", Net::kRnn6},
                                                  {"ncalls_rnn7", Net::kRnn7}, {"ncalls_rnn8", Net::kRnn8}};
-    for (const auto& [key, net] : calls) ASSERT_EQ(e.ncalls[index(net)], cmp.integer(key, t)) << key;
-    ASSERT_EQ(e.floor_len, cmp.integer("floor_len", t));
-    ASSERT_EQ(estimator.floor_samples(), e.floor_len);
+    for (const auto& [key, net] : calls) ASSERT_EQ(e.net_steps[index(net)], cmp.integer(key, t)) << key;
+    ASSERT_EQ(e.floor_samples, cmp.integer("floor_len", t));
+    ASSERT_EQ(estimator.floor_samples(), e.floor_samples);
     ASSERT_EQ(estimator.feedback_armed(), cmp.flag("first_reach_after", t));
     if (b.feedback) feedback_frame = t;
   }

@@ -39,7 +39,7 @@ TEST(EstimatorReprojection, MatchesNumpyReference) {
         worst_tran = std::max(worst_tran, err);
         ASSERT_LE(err, 1e-4) << "frame " << t;
       }
-      worst_shift = std::max(worst_shift, double((e.tran_reproj - e.tran_override).norm()));
+      worst_shift = std::max(worst_shift, double((e.root_after_reprojection - e.root_after_override).norm()));
       for (int k = 0; k < 24 * 9; ++k) {
         const double err = std::abs(e.local_rotations[k / 9](k % 9 / 3, k % 3) - pose[t * 216 + k]);
         worst_pose = std::max(worst_pose, err);

@@ -81,27 +81,30 @@ struct Estimate {
   std::array<float, kNumFeet> contact{};                   // sigmoid(rnn8): left, right foot
   Branches branches;
 
-  // Intermediates (valid when the corresponding stage ran this frame; see `branches`).
-  std::array<Vec3f, kNumBodyJoints> j3dr_i = math::zero_vectors<kNumBodyJoints>();    // rnn2: joints 1..23 root-relative, root frame
-  Vec3f vr = Vec3f::Zero();                      // rnn3: root velocity / 3, root frame
-  std::array<Vec3f, kNumBodyJoints> j3dc = math::zero_vectors<kNumBodyJoints>();      // rnn4 on real keypoints, camera frame (visual)
-  bool has_pc = false;
-  Vec3f pc = Vec3f::Zero();                      // last rnn6 output on real data, camera frame
-  double k_lerp = 0;                             // lerp weight (lerp regime)
-  std::array<Vec3f, kNumBodyJoints> j3dr = math::zero_vectors<kNumBodyJoints>();      // fused joints fed to rnn7/rnn8, root frame
-  std::array<float, body::kNumJoints * 6> poseg6d{};  // rnn7: 24 x 6D global rotations, root frame
-  std::array<Vec3f, kNumFeet> pfoot = math::zero_vectors<kNumFeet>();           // camera-frame root-relative foot positions
-  Vec3f disp = Vec3f::Zero();                    // root displacement (step 12)
-  Vec3f tran_disp = Vec3f::Zero();               // root after step 12
-  Vec3f tran_blend = Vec3f::Zero();              // after step 13
-  Vec3f tran_floor = Vec3f::Zero();              // after step 14
-  Vec3f tran_override = Vec3f::Zero();           // after step 15
-  Vec3f tran_reproj = Vec3f::Zero();             // after step 18 (= p_camera_root)
-  std::array<Vec3f, body::kNumLandmarks> m33 = math::zero_vectors<body::kNumLandmarks>();  // synthetic landmarks used this frame, camera frame
-  std::array<Vec3f, body::kNumJoints> jw = math::zero_vectors<body::kNumJoints>();      // joints of the mesh FK of (pose, root), camera frame
-  std::array<Vec3f, kNumBodyJoints> upd_rnn4_out = math::zero_vectors<kNumBodyJoints>();  // rnn4 output of the vision updater
-  int floor_len = 0;                             // floor samples after the frame
-  std::array<int, kNumNets> ncalls{};            // steps of each network this frame, by Net index
+  // Intermediates (valid when the corresponding stage ran this frame; see `branches`), in step
+  // order. The kNumBodyJoints arrays hold joints 1..23 relative to the root. The name each has in the authors'
+  // reference records (tests/data/reference) is in brackets.
+  std::array<Vec3f, kNumBodyJoints> inertial_joints_root = math::zero_vectors<kNumBodyJoints>();  // rnn2, root frame [j3dr_i]
+  Vec3f root_velocity_div3_root = Vec3f::Zero();  // rnn3: root velocity (m/s) / 3, root frame [vr]
+  std::array<Vec3f, kNumBodyJoints> visual_joints_camera = math::zero_vectors<kNumBodyJoints>();  // rnn4 on the real keypoints [j3dc]
+  bool has_visual_root = false;                   // rnn6 ran on real data this frame
+  Vec3f visual_root_camera = Vec3f::Zero();       // its last output p_c: root position, camera frame [pc]
+  double visual_weight = 0;                       // weight of the visual joints in the lerp regime [k_lerp]
+  std::array<Vec3f, kNumBodyJoints> fused_joints_root = math::zero_vectors<kNumBodyJoints>();  // fed to rnn7/rnn8, root frame [j3dr]
+  std::array<float, body::kNumJoints * 6> global_6d_root{};  // rnn7: 24 x 6D global rotations, root frame [poseg6d]
+  std::array<Vec3f, kNumFeet> foot_offsets_camera = math::zero_vectors<kNumFeet>();  // feet - root, camera frame [pfoot]
+  Vec3f root_displacement_camera = Vec3f::Zero();  // root displacement of step 12 [disp]
+  Vec3f root_after_displacement = Vec3f::Zero();   // root after step 12 [tran_disp]
+  Vec3f root_after_blend = Vec3f::Zero();          // after step 13 [tran_blend]
+  Vec3f root_after_floor = Vec3f::Zero();          // after step 14 [tran_floor]
+  Vec3f root_after_override = Vec3f::Zero();       // after step 15 [tran_override]
+  Vec3f root_after_reprojection = Vec3f::Zero();   // after step 18 (= p_camera_root) [tran_reproj]
+  // The synthetic landmarks used this frame and the joints of the FK of (pose, root), camera frame.
+  std::array<Vec3f, body::kNumLandmarks> synthetic_landmarks_camera = math::zero_vectors<body::kNumLandmarks>();  // [m33]
+  std::array<Vec3f, body::kNumJoints> synthetic_joints_camera = math::zero_vectors<body::kNumJoints>();  // [jw]
+  std::array<Vec3f, kNumBodyJoints> updater_visual_joints_camera = math::zero_vectors<kNumBodyJoints>();  // rnn4 in the vision updater [upd_rnn4_out]
+  int floor_samples = 0;                         // floor samples after the frame [floor_len]
+  std::array<int, kNumNets> net_steps{};         // steps of each network this frame, by Net index [ncalls]
 };
 
 class Estimator {
