@@ -295,6 +295,30 @@ TEST_F(DemoCli, ReportRendersInHeadlessChromium) {
   EXPECT_NE(r.out.find("report ok"), std::string::npos) << r.out << r.err;
 }
 
+// --refine: the refined run beside the online one, in the table, the files, and the report (its
+// skeleton, summary row and error curve), which still renders without a console error.
+TEST_F(DemoCli, RefineAddsTheRefinedRunToTheTableFilesAndReport) {
+  const fs::path o = dir_ / "refined";
+  const Result r = cli(demo_args(o, "--refine"));
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  for (const char* s : {"fusion_refined", "result_refined.npz", "reprojection", "pose_prior", "smooth_3d"})
+    EXPECT_NE(r.out.find(s), std::string::npos) << s << "\n" << r.out;
+  EXPECT_EQ(io::read_npz(o / "result_refined.npz").at("pose").shape, (std::vector<std::int64_t>{kFrames, 24, 3, 3}));
+  EXPECT_TRUE(fs::is_regular_file(o / "result_refined.bvh"));
+  // The fused run itself is the one without --refine.
+  EXPECT_EQ(io::read_npz(o / "result.npz").at("pose").to_f32(), io::read_npz(out() / "result.npz").at("pose").to_f32());
+  const std::string html = slurp(o / "report.html");
+  EXPECT_NE(html.find("fusion refined"), std::string::npos);
+  EXPECT_NE(html.find("\"refined\":["), std::string::npos) << "the refined joints in the 3D view";
+  EXPECT_NE(html.find("MPJPE refined"), std::string::npos) << "the refined error curve";
+  const std::string metrics = slurp(o / "metrics.json");
+  EXPECT_NE(metrics.find("fusion_refined"), std::string::npos);
+  if (!have_browser()) GTEST_SKIP() << kNeedsBrowser;
+  const Result page = shell("node " + web_check("report_check.mjs").string() + " " + (o / "report.html").string() + " " +
+                            (dir_ / "refined.png").string());
+  EXPECT_EQ(page.exit_code, 0) << page.out << page.err;
+}
+
 TEST_F(DemoCli, SameSeedSameFilesOtherSeedOtherSensors) {
   ASSERT_EQ(first().exit_code, 0) << first().err;
   ASSERT_EQ(cli(demo_args(dir_ / "again", "-q")).exit_code, 0);
