@@ -152,6 +152,36 @@ TEST_F(EvalAuthorsLayout, AistPerViewConversionFirstTranOnlyAndNotAligned) {
   EXPECT_EQ(std::count(names.begin(), names.end(), "gJB_sFM_c02_d09_mJB2_ch10"), 1);
 }
 
+// --refine: the same online figures, then a second table of the refined entries (each view's K,
+// the bundled prior), in the JSON under "refined" with the same entries in the same order.
+TEST_F(EvalAuthorsLayout, RefineAddsTheRefinedEntriesAndKeepsTheOnlineOnes) {
+  const fs::path online_json = dir_ / "online.json", refined_json = dir_ / "refined.json";
+  ASSERT_EQ(eval("aist", kAuthors / "aist", online_json).exit_code, 0);
+  const auto r = run_cli_split("eval --dataset aist --data " + (kAuthors / "aist").string() + " --weights " +
+                                   (kData / "reference" / "w64" / "weights.pt").string() + " --body " +
+                                   (kData / "reference" / "smpl_synth.npz").string() + " --regressor " + regressor().string() +
+                                   " --json " + refined_json.string() + " --refine",
+                               dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("after the offline refinement"), std::string::npos) << r.out;
+  const Json online = Json::parse(slurp(online_json)), refined = Json::parse(slurp(refined_json));
+  ASSERT_EQ(refined["sequences"].size(), online["sequences"].size());
+  ASSERT_EQ(refined["refined"]["sequences"].size(), online["sequences"].size());
+  bool moved = false;
+  for (std::size_t k = 0; k < online["sequences"].size(); ++k) {
+    EXPECT_EQ(refined["sequences"][k]["mpjpe_m"], online["sequences"][k]["mpjpe_m"]) << "the online figures are unchanged";
+    EXPECT_EQ(refined["refined"]["sequences"][k]["name"].get<std::string>(), online["sequences"][k]["name"].get<std::string>() + " refined");
+    const double m = refined["refined"]["sequences"][k]["mpjpe_m"].get<double>();
+    EXPECT_TRUE(std::isfinite(m) && m > 0) << m;
+    moved = moved || m != online["sequences"][k]["mpjpe_m"].get<double>();
+  }
+  EXPECT_TRUE(moved) << "the refinement changed no entry";
+  // --refine belongs to --dataset.
+  const auto alone = run_cli_split("eval " + online_json.string() + " --truth " + online_json.string() + " --refine", dir_);
+  EXPECT_EQ(alone.exit_code, 2) << alone.err;
+  EXPECT_NE(alone.err.find("--refine needs --dataset"), std::string::npos) << alone.err;
+}
+
 TEST_F(EvalAuthorsLayout, TotalCaptureFirstFrameAndExclusionsBySequenceIndex) {
   const Json got = run_and_compare("totalcapture");
   // Their file already dropped sequences 2, 12, 42: all 42 x 2 views are evaluated, including the
