@@ -11,6 +11,7 @@
 #include "robustcap/body/keypoint_normalization.h"
 #include "robustcap/body/kinematics.h"
 #include "robustcap/math/filled.h"
+#include "robustcap/nn/method_constants.h"
 #include "robustcap/nn/recurrent_net.h"
 
 namespace robustcap::fusion {
@@ -21,14 +22,16 @@ using body::kNumJoints;
 using body::kNumLandmarks;
 using Landmarks = std::array<std::array<float, 3>, kNumLandmarks>;
 
-// Network input layouts (spec §3.4): offsets of the blocks inside the input vectors.
-constexpr int kAccFloats = kNumImus * 3;                   // 18
-constexpr int kOriFloats = kNumImus * 9;                   // 54
-constexpr int kImuFloats = kAccFloats + kOriFloats;        // 72: [acc, ori]
-constexpr int kJointFloats = kNumBodyJoints * 3;           // 69
-constexpr int kLandmarkFloats = kNumLandmarks * 3;         // 99
-constexpr int kVelocityScale = 3;                          // rnn3 predicts m/s divided by 3
-constexpr float kFps = 60.0f;                              // the networks run at 60 fps
+// Network input layouts (spec §3.4): sizes of the blocks inside the input vectors.
+using nn::method::kAccFloats;       // 18
+using nn::method::kImuFloats;       // 72: [acc, ori]
+using nn::method::kJointFloats;     // 69
+using nn::method::kLandmarkFloats;  // 99
+static_assert(nn::method::kImus == kNumImus && nn::method::kPoseJoints == kNumJoints &&
+                  nn::method::kPredictedJoints == kNumBodyJoints && nn::method::kLandmarks == kNumLandmarks,
+              "the method's layouts count the body's IMUs, joints and landmarks");
+using nn::method::kVelocityScale;                                      // rnn3 predicts m/s divided by 3
+constexpr float kFps = static_cast<float>(nn::method::kNetworkFps);  // the networks run at 60 fps
 constexpr int kFloorSamples = 11;                          // floor frozen after this many samples
 constexpr int kFloorMeanSamples = 6;                       // the floor is the mean of the last 6
 constexpr std::array<int, kNumFeet> kFootJoint = {body::index(body::Joint::kLeftFoot),
@@ -186,8 +189,8 @@ struct Estimator::State {
   // Scratch, sized once.
   std::array<float, kImuFloats> imu_root{};    // [a^r, o^r]
   std::array<float, kImuFloats> imu_camera{};  // [a^c, o^c]
-  std::array<float, 240> input{};              // the largest net input (rnn6)
-  std::array<float, 144> output{};             // the largest net output (rnn7)
+  std::array<float, nn::method::kLargestInput> input{};    // the largest net input (rnn6)
+  std::array<float, nn::method::kLargestOutput> output{};  // the largest net output (rnn7)
   std::array<Vec3f, kNumBodyJoints> visual_joints_root = math::zero_vectors<kNumBodyJoints>();
   std::array<Mat3f, kNumJoints> root_G = math::identity_matrices<kNumJoints>();      // rnn7 globals, root frame
   std::array<Mat3f, kNumJoints> global = math::identity_matrices<kNumJoints>();      // mesh FK globals, camera frame
@@ -358,7 +361,7 @@ Vec3f Estimator::State::integrate_root(const FrameContext& f, Estimate& e) noexc
   // Step 12: root displacement from velocity or from the supporting foot.
   if (max_contact(e) < f.options.contact_threshold || !has_last_foot_offsets) {
     e.branches.velocity = true;
-    e.root_displacement_camera = (f.R * e.root_velocity_div3_root) * static_cast<float>(kVelocityScale) / kFps;
+    e.root_displacement_camera = (f.R * e.root_velocity_div3_root) * kVelocityScale / kFps;
   } else {
     e.branches.footlock = true;
     const int support = e.contact[1] > e.contact[0] ? 1 : 0;  // argmax, ties -> left

@@ -7,13 +7,14 @@
 #include "robustcap/base/error.h"
 #include "robustcap/io/safetensors.h"
 #include "robustcap/io/torch_checkpoint.h"
+#include "robustcap/nn/method_constants.h"
 
 namespace robustcap::fusion {
 namespace {
 
 constexpr std::array<Net, kNumNets> kNets = {Net::kRnn2, Net::kRnn3, Net::kRnn4, Net::kRnn6, Net::kRnn7, Net::kRnn8};
 // Spec §3.2: init_net maps the 69 joint coordinates to the (h, c) of both layers.
-constexpr int kInitNetInput = 69;
+using nn::method::kInitNetInput;
 
 struct ExpectedTensor {
   std::string name;
@@ -72,24 +73,24 @@ std::string_view net_name(Net n) noexcept {
 
 int net_input_size(Net n) noexcept {
   switch (n) {
-    case Net::kRnn2: return 72;   // a^r (18), o^r (54)
-    case Net::kRnn3: return 141;  // a^r, o^r, rnn2 joints (69)
-    case Net::kRnn4: return 171;  // a^c, o^c, normalised landmarks (99)
-    case Net::kRnn6: return 240;  // a^c, o^c, raw landmarks (99), rnn4 joints (69)
-    case Net::kRnn7: return 141;  // a^r, o^r, fused joints
-    case Net::kRnn8: return 141;
+    case Net::kRnn2: return nn::method::kRnn2Input;  // a^r (18), o^r (54)
+    case Net::kRnn3: return nn::method::kRnn3Input;  // a^r, o^r, rnn2 joints (69)
+    case Net::kRnn4: return nn::method::kRnn4Input;  // a^c, o^c, normalised landmarks (99)
+    case Net::kRnn6: return nn::method::kRnn6Input;  // a^c, o^c, raw landmarks (99), rnn4 joints (69)
+    case Net::kRnn7: return nn::method::kRnn7Input;  // a^r, o^r, fused joints
+    case Net::kRnn8: return nn::method::kRnn8Input;
   }
   return 0;
 }
 
 int net_output_size(Net n) noexcept {
   switch (n) {
-    case Net::kRnn2: return 69;   // joints 1..23, root frame
-    case Net::kRnn3: return 3;    // root velocity / 3, root frame
-    case Net::kRnn4: return 69;   // joints 1..23, camera frame
-    case Net::kRnn6: return 3;    // root position, camera frame
-    case Net::kRnn7: return 144;  // 24 x 6D
-    case Net::kRnn8: return 2;    // contact logits
+    case Net::kRnn2: return nn::method::kRnn2Output;  // joints 1..23, root frame
+    case Net::kRnn3: return nn::method::kRnn3Output;  // root velocity / 3, root frame
+    case Net::kRnn4: return nn::method::kRnn4Output;  // joints 1..23, camera frame
+    case Net::kRnn6: return nn::method::kRnn6Output;  // root position, camera frame
+    case Net::kRnn7: return nn::method::kRnn7Output;  // 24 x 6D
+    case Net::kRnn8: return nn::method::kRnn8Output;  // contact logits
   }
   return 0;
 }

@@ -3,16 +3,19 @@
 #include <cmath>
 #include <random>
 
+#include "robustcap/nn/method_constants.h"
+
 namespace robustcap::nn {
 
 std::vector<NamedBlockShape> paper_block_shapes() {
+  using namespace method;  // the fixed input and output widths; the hidden widths are the paper's
   return {
-      {"rnn2", {72, 512, 69, 2, {69, 512, 1024}}},
-      {"rnn3", {141, 512, 3, 2, {}}},
-      {"rnn4", {171, 1280, 69, 2, {}}},
-      {"rnn6", {240, 1024, 3, 2, {}}},
-      {"rnn7", {141, 512, 144, 2, {}}},
-      {"rnn8", {141, 512, 2, 2, {}}},
+      {"rnn2", {kRnn2Input, 512, kRnn2Output, 2, {kInitNetInput, 512, 1024}}},
+      {"rnn3", {kRnn3Input, 512, kRnn3Output, 2, {}}},
+      {"rnn4", {kRnn4Input, 1280, kRnn4Output, 2, {}}},
+      {"rnn6", {kRnn6Input, 1024, kRnn6Output, 2, {}}},
+      {"rnn7", {kRnn7Input, 512, kRnn7Output, 2, {}}},
+      {"rnn8", {kRnn8Input, 512, kRnn8Output, 2, {}}},
   };
 }
 

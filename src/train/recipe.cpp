@@ -5,14 +5,15 @@
 #include <string>
 
 #include "robustcap/base/error.h"
+#include "robustcap/nn/method_constants.h"
 
 namespace robustcap::train {
 namespace {
 
 // Input layout offsets of spec §3.4.
-constexpr int kInertialEnd = 18 + 54;          // [a, o]
-constexpr int kJointsWidth = 23 * 3;
-constexpr int kLandmarksWidth = 33 * 3;
+constexpr int kInertialEnd = nn::method::kImuFloats;  // [a, o]
+constexpr int kJointsWidth = nn::method::kJointFloats;
+constexpr int kLandmarksWidth = nn::method::kLandmarkFloats;
 
 struct SmallShape {
   int hidden_size;
@@ -194,8 +195,9 @@ void NetRecipe::validate() const {
   if (!(anneal_from >= 0.0f && anneal_from < 1.0f)) fail("anneal_from must be in [0, 1), got " + std::to_string(anneal_from));
   if (!(anneal_to > 0.0f && anneal_to <= 1.0f)) fail("anneal_to must be in (0, 1], got " + std::to_string(anneal_to));
   if (validate_every <= 0) fail("validate_every must be positive");
-  if (has_init_net && output_size != 69) fail("init_net needs a 69-wide joint label");
-  if (loss == Loss::kRotationAndBoneFk && output_size != 144) fail("bone-FK loss needs 144 outputs");
+  if (has_init_net && output_size != nn::method::kInitNetInput) fail("init_net needs a 69-wide joint label");
+  if (loss == Loss::kRotationAndBoneFk && output_size != nn::method::kGlobal6dFloats)
+    fail("bone-FK loss needs 144 outputs");
   for (const auto& n : noise) {
     if (n.begin < 0 || n.end > input_size || n.begin >= n.end || n.sigma < 0)
       fail("noise range [" + std::to_string(n.begin) + "," + std::to_string(n.end) + ") is outside the input");

@@ -20,13 +20,14 @@
 #include "learning_curve.h"
 #include "robustcap/base/error.h"
 #include "robustcap/body/body_model.h"
+#include "robustcap/nn/method_constants.h"
 #include "robustcap/train/trainer.h"
 
 namespace robustcap::train {
 namespace {
 
 namespace fs = std::filesystem;
-constexpr int kInitJoints = 69;
+constexpr int kInitJoints = nn::method::kInitNetInput;  // 69
 
 // Spec §3.1 block: linear1 -> ReLU -> Dropout -> 2-layer LSTM (inter-layer dropout) -> linear2,
 // plus rnn2's init_net (spec §3.2) as Sequential indices 0/2/4. Names are the authors'.

@@ -16,10 +16,11 @@
 
 #include "robustcap/fusion/estimator.h"
 #include "robustcap/io/npy.h"
+#include "robustcap/nn/method_constants.h"
 
 namespace robustcap::fusion {
 
-inline constexpr double kNetworkFps = 60.0;  // the networks were trained at 60 fps (spec §4.4)
+inline constexpr double kNetworkFps = nn::method::kNetworkFps;  // the networks were trained at 60 fps (spec §4.4)
 
 // A sensor sequence in the camera frame, frame-major, as float32 like the file.
 struct SensorRecording {

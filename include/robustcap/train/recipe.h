@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "robustcap/fusion/method_weights.h"
+#include "robustcap/nn/method_constants.h"
 
 namespace robustcap::train {
 
@@ -67,7 +68,7 @@ struct NetRecipe {
   float anneal_from = 0.0f;       // from this fraction of the epochs, cosine-anneal the lr (0 = never)
   float anneal_to = 0.05f;        //   down to this factor at the last epoch
   int validate_every = 20;        // V of spec §7.1 (validation every min(iterations/epoch, V))
-  float velocity_scale = 3.0f;    // rnn3 label = root-frame velocity / velocity_scale
+  float velocity_scale = nn::method::kVelocityScale;  // 3: rnn3 label = root-frame velocity / velocity_scale
   float fk_weight = 100.0f;       // rnn7 bone-FK term weight
 
   // Throws robustcap::Error(kValue) naming the net and the field.

@@ -14,12 +14,14 @@
 #include <string>
 #include <vector>
 
+#include "robustcap/nn/method_constants.h"
+
 namespace robustcap::train {
 
-inline constexpr int kClipImus = 6;
-inline constexpr int kClipJoints = 23;     // joints 1..23 (root-relative)
-inline constexpr int kClipLandmarks = 33;  // MediaPipe Pose
-inline constexpr int kClipRotations = 24;  // 6D rotations of all 24 joints
+inline constexpr int kClipImus = nn::method::kImus;               // 6
+inline constexpr int kClipJoints = nn::method::kPredictedJoints;  // 23: joints 1..23 (root-relative)
+inline constexpr int kClipLandmarks = nn::method::kLandmarks;     // 33: MediaPipe Pose
+inline constexpr int kClipRotations = nn::method::kPoseJoints;    // 24: 6D rotations of all 24 joints
 
 // What one camera sees of a clip (rnn4 and rnn6 data, spec §6.7).
 struct CameraView {
@@ -63,6 +65,6 @@ TrainingSet split_by_sequence(std::vector<TrainingClip> clips, const std::vector
 // clip's camera as its one view. Throws robustcap::Error naming the file and the array when a
 // shard is missing an array, has the wrong shape or a velocity_scale other than `velocity_scale`,
 // and kMissing when the directory holds no shard.
-std::vector<TrainingClip> load_shard_clips(const std::filesystem::path& directory, float velocity_scale = 3.0f);
+std::vector<TrainingClip> load_shard_clips(const std::filesystem::path& directory, float velocity_scale = nn::method::kVelocityScale);
 
 }  // namespace robustcap::train
