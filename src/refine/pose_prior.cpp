@@ -101,6 +101,11 @@ io::NpzFile PosePrior::to_npz(const std::string& source) const {
 }
 
 PosePrior pose_prior_from_arrays(const io::NpzFile& arrays) {
+  for (const char* key : {"means", "covars", "weights"}) {
+    if (!arrays.contains(key))
+      throw Error(ErrorKind::kMissing, arrays.source() + ": not a pose prior: no array '" + key +
+                                           "' (expected means [M,69], covars [M,69,69], weights [M])");
+  }
   const auto& weights = arrays.at_shape("weights", {-1});
   const std::int64_t m = weights.shape[0];
   const auto& means = arrays.at_shape("means", {m, D});
