@@ -23,7 +23,8 @@ int run(const ImportArgs& args) {
   const io::TensorMap tensors = io::read_torch_state_dict(args.input);
   // Validates names and shapes and lists every problem; the loaded nets also give the widths.
   const fusion::MethodWeights weights = fusion::MethodWeights::from_tensors(tensors, args.input);
-  std::map<std::string, std::string> metadata;
+  // The authors' checkpoint is the paper's 60 fps and velocity scale 3, the runtime's values.
+  std::map<std::string, std::string> metadata = fusion::method_metadata();
   metadata["source"] = std::filesystem::path(args.input).filename().string();
   metadata["format"] = "robustcap method weights (spec 3.5 state-dict names)";
   std::string widths;
@@ -44,7 +45,8 @@ const CommandRegistration registration("import-weights", 25, [](CLI::App& app) -
   auto args = std::make_shared<ImportArgs>();
   app.description(
       "Convert the authors' PyTorch checkpoint (best_weights.pt) to .safetensors, checking every tensor\n"
-      "name and shape against spec 3.5 (widths read from the shapes). Metadata: source, width_rnnK, parameters.");
+      "name and shape against spec 3.5 (widths read from the shapes). Metadata: source, width_rnnK, parameters, robustcap.fps and\n"
+      "robustcap.velocity_scale (the paper's 60 and 3, checked when the file is loaded).");
   app.add_option("input", args->input, "The authors' .pt state dict")->required()->check(CLI::ExistingFile);
   app.add_option("-o,--output", args->output, "Output .safetensors file")->required();
   return [args] { return run(*args); };

@@ -1,10 +1,14 @@
 #include "robustcap/fusion/method_weights.h"
 
 #include <array>
+#include <charconv>
+#include <cmath>
 #include <set>
+#include <system_error>
 #include <vector>
 
 #include "robustcap/base/error.h"
+#include "robustcap/base/method_rates.h"
 #include "robustcap/io/safetensors.h"
 #include "robustcap/io/torch_checkpoint.h"
 #include "robustcap/nn/method_constants.h"
@@ -145,10 +149,52 @@ MethodWeights MethodWeights::from_tensors(const io::TensorMap& tensors, std::str
   return w;
 }
 
+namespace {
+
+// Shortest decimal text that reads back as `value` ("60", "3").
+std::string decimal_text(double value) {
+  std::array<char, 32> buffer{};
+  const auto [end, ec] = std::to_chars(buffer.data(), buffer.data() + buffer.size(), value);
+  return ec == std::errc{} ? std::string(buffer.data(), end) : std::to_string(value);
+}
+
+void check_entry(const std::map<std::string, std::string>& metadata, std::string_view key, double expected,
+                 std::string_view what, std::string_view source) {
+  const auto it = metadata.find(std::string(key));
+  if (it == metadata.end()) return;
+  const std::string& text = it->second;
+  double found = 0;
+  const auto [end, ec] = std::from_chars(text.data(), text.data() + text.size(), found);
+  const std::string where = std::string(source) + ": metadata " + std::string(key) + " is '" + text + "'";
+  if (ec != std::errc{} || end != text.data() + text.size() || !std::isfinite(found))
+    throw Error(ErrorKind::kValue, where + ", expected a number (" + decimal_text(expected) + ")");
+  if (found != expected)
+    throw Error(ErrorKind::kValue, where + ", expected " + decimal_text(expected) + " (the runtime's " +
+                                       std::string(what) + "): weights trained for another " + std::string(what) +
+                                       " do not fit this build");
+}
+
+}  // namespace
+
+std::map<std::string, std::string> method_metadata() {
+  return {{std::string(kFpsMetadataKey), decimal_text(method::kNetworkFps)},
+          {std::string(kVelocityScaleMetadataKey), decimal_text(method::kVelocityScale)}};
+}
+
+void check_method_metadata(const std::map<std::string, std::string>& metadata, std::string_view source) {
+  check_entry(metadata, kFpsMetadataKey, method::kNetworkFps, "frame rate", source);
+  check_entry(metadata, kVelocityScaleMetadataKey, method::kVelocityScale, "velocity scale", source);
+}
+
 MethodWeights MethodWeights::load(const std::filesystem::path& path) {
   const std::string ext = path.extension().string();
+  // The authors' checkpoint carries no metadata: it is the paper's 60 fps and velocity scale 3.
   if (ext == ".pt" || ext == ".pth") return from_tensors(io::read_torch_state_dict(path), path.string());
-  if (ext == ".safetensors") return from_tensors(io::read_safetensors(path).tensors, path.string());
+  if (ext == ".safetensors") {
+    const io::SafetensorsFile file = io::read_safetensors(path);
+    check_method_metadata(file.metadata, path.string());
+    return from_tensors(file.tensors, path.string());
+  }
   throw Error(ErrorKind::kUnsupported,
               path.string() + ": expected a weights file ending in .pt, .pth or .safetensors, got '" + ext + "'");
 }

@@ -104,6 +104,9 @@ TEST_F(RunCommandCli, ImportWeightsThenRunFromSafetensorsIsIdentical) {
   const io::SafetensorsFile f = io::read_safetensors(st);
   EXPECT_EQ(f.metadata.at("source"), "weights.pt");
   for (const char* n : {"rnn2", "rnn3", "rnn4", "rnn6", "rnn7", "rnn8"}) EXPECT_EQ(f.metadata.at(std::string("width_") + n), "64");
+  // The authors' checkpoint is the paper's 60 fps and velocity scale 3, recorded for the loader.
+  EXPECT_EQ(f.metadata.at("robustcap.fps"), "60");
+  EXPECT_EQ(f.metadata.at("robustcap.velocity_scale"), "3");
   const fs::path s = sensors("seq_c_long_occlusion");
   const fs::path a = dir_ / "a.npz", b = dir_ / "b.npz";
   ASSERT_EQ(cli(run_args(s, a)).exit_code, 0);
@@ -135,6 +138,18 @@ TEST_F(RunCommandCli, RunWithWrongArchitectureWeightsListsProblems) {
                        (dir_ / "r.npz").string());
   expect_error(r, "missing rnn2.rnn.weight_hh_l0");
   EXPECT_NE(r.err.find("missing rnn8.linear2.bias"), std::string::npos) << r.err;
+}
+
+TEST_F(RunCommandCli, RunRefusesWeightsTrainedForAnotherFrameRate) {
+  const fs::path st = dir_ / "w30.safetensors";
+  ASSERT_EQ(cli("import-weights " + (kReference / "weights.pt").string() + " -o " + st.string()).exit_code, 0);
+  io::SafetensorsFile f = io::read_safetensors(st);
+  f.metadata["robustcap.fps"] = "30";
+  io::write_safetensors(st, f.tensors, f.metadata);
+  const Result r = cli("run " + sensors("seq_a_first_frame").string() + " --weights " + st.string() + " --body " +
+                       kBody.string() + " -o " + (dir_ / "r.npz").string());
+  expect_error(r, st.string() + ": metadata robustcap.fps is '30', expected 60");
+  EXPECT_FALSE(fs::exists(dir_ / "r.npz"));
 }
 
 TEST_F(RunCommandCli, NoVisionRunsImuOnly) {

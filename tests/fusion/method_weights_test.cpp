@@ -1,10 +1,17 @@
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
+#include <filesystem>
+#include <map>
 #include <random>
+#include <string>
 
 #include "fusion/reference_support.h"
 #include "robustcap/base/error.h"
+#include "robustcap/base/method_rates.h"
 #include "robustcap/fusion/method_weights.h"
+#include "robustcap/io/safetensors.h"
 #include "robustcap/io/torch_checkpoint.h"
 
 namespace robustcap::fusion {
@@ -73,6 +80,77 @@ TEST(MethodWeights, RejectsUnknownExtension) {
   } catch (const Error& e) {
     EXPECT_EQ(e.kind(), ErrorKind::kUnsupported);
     EXPECT_NE(std::string(e.what()).find("weights.bin"), std::string::npos);
+  }
+}
+
+// The reference weights as a .safetensors with `metadata`, in a file removed at scope exit.
+class MetadataFile {
+ public:
+  explicit MetadataFile(const std::map<std::string, std::string>& metadata)
+      : path_(std::filesystem::temp_directory_path() /
+              ("robustcap_method_metadata_" + std::to_string(::getpid()) + ".safetensors")) {
+    io::write_safetensors(path_, reference_tensors(), metadata);
+  }
+  ~MetadataFile() { std::filesystem::remove(path_); }
+  MetadataFile(const MetadataFile&) = delete;
+  MetadataFile& operator=(const MetadataFile&) = delete;
+  const std::filesystem::path& path() const { return path_; }
+
+ private:
+  std::filesystem::path path_;
+};
+
+// The error `MethodWeights::load` throws for `metadata`; fails the test when it loads.
+std::string load_error(const std::map<std::string, std::string>& metadata) {
+  const MetadataFile file(metadata);
+  try {
+    (void)MethodWeights::load(file.path());
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::kValue) << e.what();
+    const std::string m = e.what();
+    EXPECT_NE(m.find(file.path().string()), std::string::npos) << m;
+    return m;
+  }
+  ADD_FAILURE() << "accepted metadata";
+  return {};
+}
+
+TEST(MethodWeights, MethodMetadataHoldsTheRuntimeValues) {
+  const auto m = method_metadata();
+  EXPECT_EQ(m.at(std::string(kFpsMetadataKey)), "60");
+  EXPECT_EQ(m.at(std::string(kVelocityScaleMetadataKey)), "3");
+  EXPECT_EQ(std::stod(m.at("robustcap.fps")), method::kNetworkFps);
+  EXPECT_EQ(std::stod(m.at("robustcap.velocity_scale")), method::kVelocityScale);
+  // What the writers store loads, and so does a file without the keys (older exports).
+  {
+    const MetadataFile file(m);
+    EXPECT_EQ(MethodWeights::load(file.path()).width(Net::kRnn2), 64);
+  }
+  const MetadataFile old(std::map<std::string, std::string>{{"source", "weights.pt"}});
+  EXPECT_EQ(MethodWeights::load(old.path()).width(Net::kRnn2), 64);
+  // The same values in another spelling agree.
+  EXPECT_NO_THROW(check_method_metadata({{"robustcap.fps", "60.0"}, {"robustcap.velocity_scale", "3.0"}}, "w"));
+}
+
+TEST(MethodWeights, RefusesAFileTrainedForAnotherFrameRate) {
+  auto metadata = method_metadata();
+  metadata["robustcap.fps"] = "30";
+  const std::string m = load_error(metadata);
+  EXPECT_NE(m.find("metadata robustcap.fps is '30', expected 60"), std::string::npos) << m;
+  EXPECT_NE(m.find("frame rate"), std::string::npos) << m;
+}
+
+TEST(MethodWeights, RefusesAFileTrainedForAnotherVelocityScale) {
+  const std::string m = load_error({{"robustcap.velocity_scale", "1"}});
+  EXPECT_NE(m.find("metadata robustcap.velocity_scale is '1', expected 3"), std::string::npos) << m;
+  EXPECT_NE(m.find("velocity scale"), std::string::npos) << m;
+}
+
+TEST(MethodWeights, RefusesMetadataThatIsNoNumber) {
+  for (const char* text : {"sixty", "60fps", "", "nan"}) {
+    const std::string m = load_error({{"robustcap.fps", text}});
+    EXPECT_NE(m.find("metadata robustcap.fps is '" + std::string(text) + "', expected a number"), std::string::npos)
+        << m;
   }
 }
 

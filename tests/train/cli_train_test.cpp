@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "robustcap/fusion/method_weights.h"
+#include "robustcap/io/safetensors.h"
 #include "train_support.h"
 
 namespace robustcap::train {
@@ -40,6 +41,10 @@ TEST(CliTrain, TrainsAllSixNetsIntoALoadableModel) {
   EXPECT_NE(log.find("ETA"), std::string::npos);
   const auto weights = fusion::MethodWeights::load(model);
   EXPECT_EQ(weights.width(fusion::Net::kRnn4), 8);
+  // The export records the frame rate and velocity scale it was trained for; the loader checks them.
+  const auto metadata = io::read_safetensors(model).metadata;
+  EXPECT_EQ(metadata.at("robustcap.fps"), "60");
+  EXPECT_EQ(metadata.at("robustcap.velocity_scale"), "3");
   for (const char* net : {"rnn2", "rnn3", "rnn4", "rnn6", "rnn7", "rnn8"}) {
     const auto csv = read_text(fs::path(model.string() + ".work") / net / "log.csv");
     EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 3) << net;

@@ -15,6 +15,7 @@
 
 #include "../command_registry.h"
 #include "robustcap/base/error.h"
+#include "robustcap/fusion/method_weights.h"
 #include "robustcap/io/safetensors.h"
 #include "robustcap/train/recipe.h"
 #include "robustcap/train/trainer.h"
@@ -184,9 +185,11 @@ int run_train(const TrainArgs& args) {
   // the others), under the authors' names.
   io::TensorMap tensors;
   std::vector<std::string> missing;
-  std::map<std::string, std::string> metadata = {{"format", "robustcap-weights"},
-                                                 {"config", args.config},
-                                                 {"seed", std::to_string(args.seed)}};
+  // The frame rate and velocity scale the networks were trained for, checked by the loader.
+  std::map<std::string, std::string> metadata = fusion::method_metadata();
+  metadata["format"] = "robustcap-weights";
+  metadata["config"] = args.config;
+  metadata["seed"] = std::to_string(args.seed);
   for (train::Net net : train::kAllNets) {
     train::NetRecipe recipe = train::make_recipe(net, config);
     if (auto it = widths.find(net); it != widths.end()) recipe.hidden_size = static_cast<int>(it->second);

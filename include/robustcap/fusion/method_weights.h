@@ -7,6 +7,7 @@
 // reduced-width test weights load alike; the input and output sizes are fixed by the method.
 #include <cstdint>
 #include <filesystem>
+#include <map>
 #include <memory>
 #include <string>
 #include <string_view>
@@ -26,13 +27,27 @@ std::string_view net_name(Net n) noexcept;
 int net_input_size(Net n) noexcept;
 int net_output_size(Net n) noexcept;
 
+// Safetensors metadata keys that record the method's scalars the weights were trained for (spec
+// §4.4, base/method_rates.h): the frame rate and rnn3's velocity scale, as decimal text ("60", "3").
+inline constexpr std::string_view kFpsMetadataKey = "robustcap.fps";
+inline constexpr std::string_view kVelocityScaleMetadataKey = "robustcap.velocity_scale";
+// The two entries above with the runtime's values, for every writer of method weights (the
+// trainer's export, import-weights).
+std::map<std::string, std::string> method_metadata();
+// Checks the entries above where present (files without them, older exports, load as before) and
+// throws robustcap::Error(kValue) naming `source`, the key, the value found and the runtime's one
+// when one disagrees or is not a number.
+void check_method_metadata(const std::map<std::string, std::string>& metadata, std::string_view source);
+
 class MethodWeights {
  public:
   // Checks every tensor against spec §3.5 (names; shapes with each net's width taken from its
   // rnn.weight_hh_l0) and throws robustcap::Error(kShape or kMissing) listing EVERY missing,
   // extra or misshaped tensor in one message, prefixed by `source` (the file name).
   static MethodWeights from_tensors(const io::TensorMap& tensors, std::string_view source = "weights");
-  // Reads the authors' .pt state dict or a .safetensors file, chosen by the extension.
+  // Reads the authors' .pt state dict (taken as the paper's 60 fps and velocity scale 3) or a
+  // .safetensors file, chosen by the extension; a .safetensors whose metadata records another frame
+  // rate or velocity scale than the runtime's is refused (check_method_metadata).
   static MethodWeights load(const std::filesystem::path& path);
   // Spec §3.5 problems of `tensors` as one line each; empty when the set is valid.
   static std::string check(const io::TensorMap& tensors);

@@ -4,9 +4,11 @@
 // (spec §4.4). The runtime (nn, fusion) and the trainer (train) read them from here, so a layout
 // is written once. Only the hidden widths are free: they come from the weights' shapes.
 //
-// Header-only and dependency-free so every layer from nn up can use it; the counts are repeated
+// Header-only (with base/method_rates.h) so every layer from nn up can use it; the counts are repeated
 // here rather than taken from body/ (which nn does not link), and fusion checks them against
 // body::kNumImus, body::kNumJoints and body::kNumLandmarks.
+#include "robustcap/base/method_rates.h"
+
 namespace robustcap::nn::method {
 
 // Counts behind the layouts.
@@ -44,10 +46,9 @@ inline constexpr int kLargestOutput = kRnn7Output;
 // rnn2's init_net maps the fused joints to the LSTM state (spec §3.2).
 inline constexpr int kInitNetInput = kJointFloats;  // 69
 
-// rnn3 predicts the root velocity in m/s divided by this (TransPose's vel_scale); its training
-// labels are divided by the same.
-inline constexpr float kVelocityScale = 3.0f;
-// Frames per second of the IMUs, the networks and the training data.
-inline constexpr double kNetworkFps = 60.0;
+// rnn3's velocity scale (its output is the root velocity in m/s divided by it) and the frame rate of
+// the IMUs, the networks and the training data; defined in base/ so that synth's shards share them.
+using robustcap::method::kNetworkFps;
+using robustcap::method::kVelocityScale;
 
 }  // namespace robustcap::nn::method

@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "robustcap/base/method_rates.h"
 #include "robustcap/body/body_model.h"
 #include "robustcap/io/npy.h"
 #include "robustcap/motion/motion.h"
@@ -44,12 +45,12 @@ struct ShardOptions {
   std::uint64_t seed = 0;             // seeds every random camera and keypoint draw
   bool mirror = false;                // also add each motion mirrored left-right (mirror.h)
   float contact_speed_mps = 0.25f;    // foot speed below this is a contact (spec §7.4)
-  float velocity_scale = 3.0f;        // root velocity label divisor (spec §4.4 vel_scale)
+  float velocity_scale = method::kVelocityScale;  // root velocity label divisor (spec §4.4 vel_scale, 3)
   float keypoint_noise_scale = 0.003f;  // lambda_conf of supplementary Eq. 2
   AccelerationOptions acceleration;   // spec §6.1 smoothing
   RandomCameraOptions camera;         // spec §6.7 random camera (yaw +-180 as rnn4 by default)
   ConfidenceModelOptions confidence;  // confidences when no bank is given
-  double expected_fps = 60.0;         // motions at another rate are skipped (the networks run at 60 fps)
+  double expected_fps = method::kNetworkFps;  // motions at another rate are skipped (the networks run at 60 fps)
   AugmentOptions augment;             // more data from each motion
   void validate() const;
 };
