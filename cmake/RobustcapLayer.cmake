@@ -1,10 +1,35 @@
+# robustcap_layer_includes(OUT REGEX FILE...): OUT is TRUE when one of the files has an
+# `#include <...>` or `#include "..."` of a header whose name matches REGEX.
+function(robustcap_layer_includes out regex)
+  set(found FALSE)
+  foreach(file IN LISTS ARGN)
+    file(STRINGS ${file} hits REGEX "^[ \t]*#[ \t]*include[ \t]*[<\"](${regex})[>\"]" LIMIT_COUNT 1)
+    if(hits)
+      set(found TRUE)
+      break()
+    endif()
+  endforeach()
+  set(${out} ${found} PARENT_SCOPE)
+endfunction()
+
 # robustcap_add_layer(NAME [DEPS layer...] [PRIVATE_DEPS target...])
 #
 # One static library per layer, built from src/NAME/*.cpp, exported as robustcap::NAME. Public
 # headers live in include/robustcap/NAME/. DEPS are the lower layers this one may include.
+#
+# nlohmann_json is linked only where the layer uses it, read from the layer's files when CMake
+# configures: PUBLIC when one of its public headers includes <nlohmann/json.hpp> (or json_fwd.hpp),
+# PRIVATE when only its sources do, not at all otherwise. (The headers are in the system include
+# path, so a new include compiles before the next configure records the link.)
 function(robustcap_add_layer name)
   cmake_parse_arguments(ARG "" "" "DEPS;PRIVATE_DEPS" ${ARGN})
   file(GLOB sources CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/${name}/*.cpp)
+  file(GLOB_RECURSE public_headers CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/include/robustcap/${name}/*.h)
+  file(GLOB_RECURSE private_files CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/${name}/*.cpp
+                                                    ${PROJECT_SOURCE_DIR}/src/${name}/*.h)
+  set(json_header "nlohmann/json(_fwd)?\\.hpp")
+  robustcap_layer_includes(json_public "${json_header}" ${public_headers})
+  robustcap_layer_includes(json_private "${json_header}" ${private_files})
   set(target robustcap_${name})
   if(sources)
     add_library(${target} STATIC ${sources})
@@ -19,7 +44,12 @@ function(robustcap_add_layer name)
   set_property(GLOBAL APPEND PROPERTY ROBUSTCAP_LAYER_TARGETS ${target})
   target_include_directories(${target} ${scope} $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
                                                 $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-  target_link_libraries(${target} ${scope} Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads)
+  target_link_libraries(${target} ${scope} Eigen3::Eigen Threads::Threads)
+  if(json_public)
+    target_link_libraries(${target} ${scope} nlohmann_json::nlohmann_json)
+  elseif(json_private AND sources)
+    target_link_libraries(${target} PRIVATE nlohmann_json::nlohmann_json)
+  endif()
   foreach(dep IN LISTS ARG_DEPS)
     target_link_libraries(${target} ${scope} robustcap::${dep})
   endforeach()

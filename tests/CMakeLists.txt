@@ -4,7 +4,8 @@ include(GoogleTest)
 # One suite per layer; a layer's tests may use the layers below it.
 robustcap_add_test_suite(base  LABELS unit)
 robustcap_add_test_suite(math  LABELS unit)
-robustcap_add_test_suite(io    LABELS unit)
+# The io tests read JSON sidecars themselves; robustcap::io links nlohmann_json only privately.
+robustcap_add_test_suite(io    LABELS unit DEPS nlohmann_json::nlohmann_json)
 robustcap_add_test_suite(body  LABELS unit)
 robustcap_add_test_suite(motion LABELS unit)
 robustcap_add_test_suite(synth LABELS unit)
