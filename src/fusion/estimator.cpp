@@ -36,7 +36,6 @@ constexpr int kFloorSamples = 11;                          // floor frozen after
 constexpr int kFloorMeanSamples = 6;                       // the floor is the mean of the last 6
 constexpr std::array<int, kNumFeet> kFootJoint = {body::index(body::Joint::kLeftFoot),
                                                   body::index(body::Joint::kRightFoot)};
-constexpr float kRotationTolerance = 1e-3f;
 
 float sigmoid(float x) noexcept { return 1.0f / (1.0f + std::exp(-x)); }
 
@@ -221,33 +220,7 @@ int Estimator::floor_samples() const noexcept { return state_->floor_len; }
 bool Estimator::feedback_armed() const noexcept { return state_->first_reach; }
 
 Status Estimator::validate_frame(const SensorFrame& frame, const FrameOptions& frame_options) noexcept {
-  for (int n = 0; n < kNumLandmarks; ++n) {
-    for (int d = 0; d < 3; ++d) {
-      if (!std::isfinite(frame.kp2d[n][d]))
-        return Status::failure(ErrorKind::kValue, "kp2d[%d][%d]: expected a finite value, got %g", n, d,
-                               static_cast<double>(frame.kp2d[n][d]));
-    }
-    const float conf = frame.kp2d[n][2];
-    if (conf < 0.0f || conf > 1.0f)
-      return Status::failure(ErrorKind::kValue, "kp2d[%d][2]: expected a confidence in [0,1], got %g", n,
-                             static_cast<double>(conf));
-  }
-  for (int i = 0; i < kNumImus; ++i) {
-    if (!finite3(frame.acc_camera[i].data(), 3))
-      return Status::failure(ErrorKind::kValue, "acc_camera[%d]: expected finite values, got (%g, %g, %g)", i,
-                             double(frame.acc_camera[i][0]), double(frame.acc_camera[i][1]),
-                             double(frame.acc_camera[i][2]));
-    const Mat3f& R = frame.R_camera_bone[i];
-    if (!finite3(R.data(), 9))
-      return Status::failure(ErrorKind::kValue, "R_camera_bone[%d]: expected finite values, got a NaN or inf", i);
-    const float orth = (R.transpose() * R - Mat3f::Identity()).cwiseAbs().maxCoeff();
-    const float det = R.determinant();
-    if (orth > kRotationTolerance || std::abs(det - 1.0f) > kRotationTolerance)
-      return Status::failure(ErrorKind::kValue,
-                             "R_camera_bone[%d]: expected a rotation (|R^T R - I| and |det - 1| <= %g), got "
-                             "|R^T R - I| = %g, det = %g",
-                             i, double(kRotationTolerance), double(orth), double(det));
-  }
+  if (Status s = check_sensor_frame(frame); !s.ok()) return s;
   if (frame_options.first_tran && !finite3(frame_options.first_tran->data(), 3))
     return Status::failure(ErrorKind::kValue, "first_tran: expected finite values, got a NaN or inf");
   return {};

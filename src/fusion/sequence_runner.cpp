@@ -1,16 +1,23 @@
 #include "robustcap/fusion/sequence_runner.h"
 
 #include <cmath>
+#include <cstdio>
 #include <initializer_list>
-#include <limits>
 
 #include "robustcap/base/error.h"
+#include "robustcap/fusion/sensor_frame.h"
 
 namespace robustcap::fusion {
 namespace {
 
-constexpr float kRotationTolerance = 1e-3f;  // same as Estimator::validate_frame
 constexpr float kGravityNormTolerance = 0.01f;
+
+// kRotationTolerance as the messages print it ("0.001").
+std::string tolerance_text() {
+  char text[32];
+  std::snprintf(text, sizeof text, "%g", double(kRotationTolerance));
+  return text;
+}
 
 [[noreturn]] void fail(ErrorKind kind, const std::string& message) { throw Error(kind, message); }
 
@@ -30,42 +37,27 @@ std::optional<Vec3f> optional_vec3(const io::NpzFile& npz, const std::string& ke
   return x;
 }
 
-// Checks every frame, naming the array, frame and entry of the first problem. Estimator::step
-// would reject the same frames, but only with a Status mid-run; the file is refused up front.
+// Frame t of the recording's flat arrays (sizes checked by the caller).
+void load_frame(const SensorRecording& r, int t, SensorFrame& frame) noexcept {
+  const float* kp = r.kp2d.data();
+  const float* acc = r.imu_acc.data();
+  const float* ori = r.imu_ori.data();
+  for (int n = 0; n < body::kNumLandmarks; ++n)
+    for (int d = 0; d < 3; ++d) frame.kp2d[n][d] = kp[(t * body::kNumLandmarks + n) * 3 + d];
+  for (int i = 0; i < body::kNumImus; ++i) {
+    for (int d = 0; d < 3; ++d) frame.acc_camera[i][d] = acc[(t * body::kNumImus + i) * 3 + d];
+    for (int k = 0; k < 9; ++k) frame.R_camera_bone[i](k / 3, k % 3) = ori[(t * body::kNumImus + i) * 9 + k];
+  }
+}
+
+// Checks every frame with the estimator's own check, naming the file, array, frame and entry of the
+// first problem: Estimator::step would reject the same frames, but only mid-run; the file is
+// refused up front.
 void check_frames(const SensorRecording& r) {
-  const std::string& src = r.source;
+  SensorFrame frame;
   for (int t = 0; t < r.frames; ++t) {
-    for (int i = 0; i < body::kNumImus; ++i) {
-      for (int d = 0; d < 3; ++d) {
-        const float v = r.imu_acc[(t * 6 + i) * 3 + d];
-        if (!std::isfinite(v))
-          fail(ErrorKind::kValue, src + ": imu_acc frame " + std::to_string(t) + " imu " + std::to_string(i) +
-                                      ": expected a finite value, got " + std::to_string(v));
-      }
-      Mat3f R;
-      for (int k = 0; k < 9; ++k) R(k / 3, k % 3) = r.imu_ori[(t * 6 + i) * 9 + k];
-      if (!R.allFinite())
-        fail(ErrorKind::kValue, src + ": imu_ori frame " + std::to_string(t) + " imu " + std::to_string(i) +
-                                    ": expected finite values, got a NaN or inf");
-      const float orth = (R.transpose() * R - Mat3f::Identity()).cwiseAbs().maxCoeff();
-      const float det = R.determinant();
-      if (orth > kRotationTolerance || std::abs(det - 1.0f) > kRotationTolerance)
-        fail(ErrorKind::kValue, src + ": imu_ori frame " + std::to_string(t) + " imu " + std::to_string(i) +
-                                    ": expected a rotation matrix (|R^T R - I| <= 1e-3, det 1), got |R^T R - I| = " +
-                                    std::to_string(orth) + ", det = " + std::to_string(det));
-    }
-    for (int n = 0; n < body::kNumLandmarks; ++n) {
-      for (int d = 0; d < 3; ++d) {
-        const float v = r.kp2d[(t * 33 + n) * 3 + d];
-        if (!std::isfinite(v))
-          fail(ErrorKind::kValue, src + ": kp2d frame " + std::to_string(t) + " landmark " + std::to_string(n) +
-                                      ": expected a finite value, got " + std::to_string(v));
-      }
-      const float conf = r.kp2d[(t * 33 + n) * 3 + 2];
-      if (conf < 0.0f || conf > 1.0f)
-        fail(ErrorKind::kValue, src + ": kp2d frame " + std::to_string(t) + " landmark " + std::to_string(n) +
-                                    ": expected a confidence in [0,1], got " + std::to_string(conf));
-    }
+    load_frame(r, t, frame);
+    if (const Status s = check_sensor_frame(frame, t); !s.ok()) fail(s.kind(), r.source + ": " + std::string(s.message()));
   }
 }
 
@@ -136,16 +128,8 @@ void run_sequence(Estimator& estimator, const SensorRecording& recording, Sequen
   SensorFrame frame;
   FrameOptions frame_options;
   Estimate estimate;
-  const float* kp = recording.kp2d.data();
-  const float* acc = recording.imu_acc.data();
-  const float* ori = recording.imu_ori.data();
   for (int t = 0; t < T; ++t) {
-    for (int n = 0; n < 33; ++n)
-      for (int d = 0; d < 3; ++d) frame.kp2d[n][d] = kp[(t * 33 + n) * 3 + d];
-    for (int i = 0; i < 6; ++i) {
-      for (int d = 0; d < 3; ++d) frame.acc_camera[i][d] = acc[(t * 6 + i) * 3 + d];
-      for (int k = 0; k < 9; ++k) frame.R_camera_bone[i](k / 3, k % 3) = ori[(t * 6 + i) * 9 + k];
-    }
+    load_frame(recording, t, frame);
     frame_options.first_frame = t == 0 && recording.first_frame;
     frame_options.first_tran = t == 0 ? recording.first_tran : std::nullopt;
     const Status status = estimator.step(frame, frame_options, estimate);
@@ -243,13 +227,11 @@ SequenceResult read_result(const io::NpzFile& npz) {
     for (int j = 0; j < body::kNumJoints; ++j) {
       Mat3f R;
       for (int k = 0; k < 9; ++k) R(k / 3, k % 3) = pose[(static_cast<std::size_t>(t) * body::kNumJoints + j) * 9 + k];
-      const float orth = R.allFinite() ? (R.transpose() * R - Mat3f::Identity()).cwiseAbs().maxCoeff()
-                                   : std::numeric_limits<float>::infinity();
-      const float det = R.determinant();
-      if (!(orth <= kRotationTolerance) || !(std::abs(det - 1.0f) <= kRotationTolerance))
+      if (const RotationDeviation d = rotation_deviation(R); !d.within_tolerance())
         fail(ErrorKind::kValue, src + ": pose frame " + std::to_string(t) + " joint " + std::to_string(j) +
-                                    ": expected a rotation matrix (|R^T R - I| <= 1e-3, det 1), got |R^T R - I| = " +
-                                    std::to_string(orth) + ", det = " + std::to_string(det));
+                                    ": expected a rotation matrix (|R^T R - I| and |det - 1| <= " + tolerance_text() +
+                                    "), got |R^T R - I| = " + std::to_string(d.orthogonality) +
+                                    ", det = " + std::to_string(d.det));
       r.pose[static_cast<std::size_t>(t) * body::kNumJoints + j] = R;
     }
     const Vec3f p(tran[t * 3], tran[t * 3 + 1], tran[t * 3 + 2]);

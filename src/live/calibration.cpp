@@ -9,13 +9,13 @@
 #include <nlohmann/json.hpp>
 
 #include "robustcap/base/error.h"
+#include "robustcap/fusion/sensor_frame.h"
 
 namespace robustcap::live {
 namespace {
 
 constexpr double kRadToDeg = 180.0 / std::numbers::pi;
 constexpr float kUnitQuaternionTolerance = 1e-2f;  // DOT quaternions are unit to ~1e-6; 1e-2 catches garbage
-constexpr float kRotationTolerance = 1e-3f;        // same as the estimator's frame check
 
 std::string imu_label(int imu) { return "IMU " + std::to_string(imu) + " (" + std::string(body::imu_name(imu)) + ")"; }
 
@@ -86,7 +86,7 @@ Mat3f rotation_json(const nlohmann::json& j, const std::string& where) {
       throw Error(ErrorKind::kShape, where + ": row " + std::to_string(r) + ": expected 3 numbers");
     for (int c = 0; c < 3; ++c) R(r, c) = number(j[r][c], where + "[" + std::to_string(r) + "][" + std::to_string(c) + "]");
   }
-  if (!math::is_rotation(R, kRotationTolerance))
+  if (!math::is_rotation(R, fusion::kRotationTolerance))
     throw Error(ErrorKind::kValue, where + ": expected a rotation matrix, got det " + fixed(R.determinant(), 4) +
                                        ", |R^T R - I| " +
                                        fixed((R.transpose() * R - Mat3f::Identity()).cwiseAbs().maxCoeff(), 4));

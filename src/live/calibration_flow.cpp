@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include "robustcap/base/error.h"
+#include "robustcap/fusion/sensor_frame.h"
 
 namespace robustcap::live {
 namespace {
@@ -66,7 +67,8 @@ CalibrationFlow::CalibrationFlow(CalibrationFlowOptions options, const Mat3f& mo
   options_.validate();
   calibration_options_ = options_.calibration_options();
   if (options_.skip_frame_poses &&
-      (!math::is_rotation(model_R_inertial_, 1e-3f) || !math::is_rotation(camera_R_inertial_, 1e-3f)))
+      (!math::is_rotation(model_R_inertial_, fusion::kRotationTolerance) ||
+       !math::is_rotation(camera_R_inertial_, fusion::kRotationTolerance)))
     throw Error(ErrorKind::kValue, "calibration flow: skip_frame_poses: expected rotation matrices for the kept frames");
   // Late or duplicated packets can exceed the nominal count; twice it leaves room without reallocating.
   hold_.reserve(static_cast<std::size_t>(calibration_options_.samples) * 2);

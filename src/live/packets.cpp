@@ -12,21 +12,21 @@
 #include <simdjson.h>
 
 #include "robustcap/base/little_endian.h"
+#include "robustcap/fusion/sensor_frame.h"
 
 namespace robustcap::live {
 namespace {
 
-constexpr float kRotationTolerance = 1e-3f;  // the estimator's frame check
 constexpr float kQuaternionTolerance = 1e-2f;
 
+// The estimator's rotation check (fusion::check_sensor_frame), named by the packet's fields.
 Status check_rotation(const Mat3f& R, int imu) noexcept {
   if (!R.allFinite()) return Status::failure(ErrorKind::kValue, "imu %d R: expected finite values, got a NaN or inf", imu);
-  const float orth = (R.transpose() * R - Mat3f::Identity()).cwiseAbs().maxCoeff();
-  const float det = R.determinant();
-  if (orth > kRotationTolerance || std::abs(det - 1.0f) > kRotationTolerance)
+  if (const fusion::RotationDeviation d = fusion::rotation_deviation(R); !d.within_tolerance())
     return Status::failure(ErrorKind::kValue,
-                           "imu %d R: expected a rotation matrix (|R^T R - I| <= 1e-3, det 1), got %.3g, det %.3g", imu,
-                           static_cast<double>(orth), static_cast<double>(det));
+                           "imu %d R: expected a rotation matrix (|R^T R - I| and |det - 1| <= %g), got %.3g, det %.3g", imu,
+                           static_cast<double>(fusion::kRotationTolerance), static_cast<double>(d.orthogonality),
+                           static_cast<double>(d.det));
   return {};
 }
 

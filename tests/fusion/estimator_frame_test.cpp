@@ -61,21 +61,21 @@ void check_rejected(const std::function<void(SensorFrame&, FrameOptions&)>& corr
 }
 
 TEST(EstimatorFrame, NaNKeypointRejected) {
-  check_rejected([](SensorFrame& f, FrameOptions&) { f.kp2d[5][0] = std::nanf(""); }, "kp2d[5][0]", 0);
+  check_rejected([](SensorFrame& f, FrameOptions&) { f.kp2d[5][0] = std::nanf(""); }, "kp2d landmark 5: expected finite values, got (nan", 0);
 }
 TEST(EstimatorFrame, InfiniteAccelerationRejected) {
-  check_rejected([](SensorFrame& f, FrameOptions&) { f.acc_camera[3][1] = INFINITY; }, "acc_camera[3]", 20);
+  check_rejected([](SensorFrame& f, FrameOptions&) { f.acc_camera[3][1] = INFINITY; }, "imu_acc imu 3: expected finite values", 20);
 }
 TEST(EstimatorFrame, NaNOrientationRejected) {
   check_rejected([](SensorFrame& f, FrameOptions&) { f.R_camera_bone[5](1, 1) = std::nanf(""); },
-                 "R_camera_bone[5]", 30);
+                 "imu_ori imu 5: expected finite values", 30);
 }
 TEST(EstimatorFrame, NonRotationRejected) {
-  check_rejected([](SensorFrame& f, FrameOptions&) { f.R_camera_bone[2] *= 1.01f; }, "R_camera_bone[2]", 45);
+  check_rejected([](SensorFrame& f, FrameOptions&) { f.R_camera_bone[2] *= 1.01f; }, "imu_ori imu 2: expected a rotation matrix", 45);
   check_rejected([](SensorFrame& f, FrameOptions&) { f.R_camera_bone[0].row(0) *= -1.0f; }, "det", 45);
 }
 TEST(EstimatorFrame, ConfidenceOutOfRangeRejected) {
-  check_rejected([](SensorFrame& f, FrameOptions&) { f.kp2d[32][2] = 1.5f; }, "kp2d[32][2]", 10);
+  check_rejected([](SensorFrame& f, FrameOptions&) { f.kp2d[32][2] = 1.5f; }, "kp2d landmark 32: expected a confidence in [0,1], got 1.5", 10);
   check_rejected([](SensorFrame& f, FrameOptions&) { f.kp2d[0][2] = -0.01f; }, "confidence in [0,1]", 10);
 }
 TEST(EstimatorFrame, NaNFirstTranRejected) {

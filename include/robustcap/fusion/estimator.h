@@ -15,6 +15,7 @@
 #include "robustcap/body/skeleton.h"
 #include "robustcap/fusion/estimator_options.h"
 #include "robustcap/fusion/method_weights.h"
+#include "robustcap/fusion/sensor_frame.h"
 #include "robustcap/math/filled.h"
 #include "robustcap/math/rotation.h"
 
@@ -25,17 +26,6 @@ using math::Vec3f;
 
 inline constexpr int kNumBodyJoints = body::kNumJoints - 1;  // joints 1..23, what the joint nets predict
 inline constexpr int kNumFeet = 2;                          // 0 = left foot (joint 10), 1 = right (11)
-
-// One synchronised frame, everything in the camera frame (OpenCV: x right, y down, z forward).
-struct SensorFrame {
-  // 33 MediaPipe Pose landmarks: x, y on the z = 1 plane (K^-1 applied to the pixels), and the
-  // detector's visibility in [0, 1].
-  std::array<std::array<float, 3>, body::kNumLandmarks> kp2d{};
-  // Free accelerations (gravity removed), m/s^2, in IMU order (root IMU last).
-  std::array<Vec3f, body::kNumImus> acc_camera = math::zero_vectors<body::kNumImus>();
-  // camera_R_bone of the bone carrying each IMU.
-  std::array<Mat3f, body::kNumImus> R_camera_bone = math::identity_matrices<body::kNumImus>();
-};
 
 // Per-call flags of spec §5.3.
 struct FrameOptions {
@@ -128,12 +118,12 @@ class Estimator {
   void set_gravity(const Vec3f& camera_gravity) noexcept { camera_gravity_ = camera_gravity; }
   const Vec3f& gravity() const noexcept { return camera_gravity_; }
 
-  // Processes one frame. On a bad frame (non-finite value, orientation not a rotation within
-  // 1e-3, confidence outside [0, 1]) returns a failure naming the array and entry, leaves the
-  // state untouched and does not write `out`.
+  // Processes one frame. On a bad frame (what check_sensor_frame refuses, or a non-finite
+  // first_tran) returns a failure naming the array and entry, leaves the state untouched and does
+  // not write `out`.
   Status step(const SensorFrame& frame, const FrameOptions& frame_options, Estimate& out) noexcept;
 
-  // Checks a frame without running it (what step() rejects).
+  // Checks a frame without running it (what step() rejects): check_sensor_frame plus first_tran.
   static Status validate_frame(const SensorFrame& frame, const FrameOptions& frame_options) noexcept;
 
   // Floor samples collected so far and whether the rnn2 feedback is still armed.

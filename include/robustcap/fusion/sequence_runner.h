@@ -36,9 +36,10 @@ struct SensorRecording {
 };
 
 // Reads imu_ori [T,6,3,3], imu_acc [T,6,3], kp2d [T,33,3] (float32), fps (must be 60) and the
-// optional gravity [3] (unit within 0.01), first_tran [3], first_frame; checks every frame (finite values,
-// rotations within 1e-3, confidences in [0, 1]). Throws robustcap::Error naming the file, array,
-// frame and entry: "s.npz: imu_ori frame 3 imu 2: expected a rotation matrix ..., got ...".
+// optional gravity [3] (unit within 0.01), first_tran [3], first_frame; checks every frame with
+// check_sensor_frame (the estimator's check: finite values, rotations within kRotationTolerance,
+// confidences in [0, 1]). Throws robustcap::Error naming the file, array, frame and entry:
+// "s.npz: imu_ori frame 3 imu 2: expected a rotation matrix ..., got ...".
 SensorRecording read_sensor_recording(const io::NpzFile& npz);
 SensorRecording read_sensor_recording(const std::filesystem::path& path);
 
@@ -95,7 +96,7 @@ void write_result_file(const std::filesystem::path& path, const SequenceResult& 
 bool is_result_layout(const io::NpzFile& npz) noexcept;
 // Reads a result file back (at kNetworkFps, the rate results are written at): pose [T,24,3,3] and
 // tran [T,3] float32 required, confidence [T] and contact [T,2] when present (else 0); every rotation
-// within 1e-3 of one and every value finite. The regime of each frame follows from its confidence
+// within kRotationTolerance and every value finite. The regime of each frame follows from its confidence
 // and the default conf_lo/conf_hi. Throws robustcap::Error naming the file, array, frame and joint.
 SequenceResult read_result(const io::NpzFile& npz);
 

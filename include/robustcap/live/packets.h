@@ -83,8 +83,8 @@ struct Packet {
 
 // Parses one datagram or message. Failures: kFormat (not any of the encodings, wrong size, syntax),
 // kValue (non-finite number, visibility outside [0, 1], a rotation that is not one, a bad
-// quaternion), naming the field: "imu 3 R: expected a rotation matrix (|R^T R - I| <= 1e-3), got
-// 0.41". Never throws.
+// quaternion), naming the field: "imu 3 R: expected a rotation matrix (|R^T R - I| and |det - 1| <=
+// 0.001), got 0.41, det 1.2" (the tolerance is fusion::kRotationTolerance). Never throws.
 Status parse_packet(std::span<const std::uint8_t> bytes, Packet& out) noexcept;
 
 // Binary encoders (what `robustcap simulate` sends); return the bytes written, or 0 when `out` is
