@@ -16,6 +16,7 @@
 #include "robustcap/eval/metrics.h"
 #include "robustcap/eval/report.h"
 #include "robustcap/eval/sequence_evaluation.h"
+#include "robustcap/fusion/sequence_runner.h"
 #include "robustcap/io/npy.h"
 
 namespace robustcap::cli {
@@ -74,8 +75,13 @@ eval::SequenceReport evaluate_pair(const fs::path& result_path, const fs::path& 
   const io::NpzFile truth = io::read_npz(truth_path);
   const std::string rs = result.source(), ts = truth.source();
 
-  const io::NpyArray& pose_a = result.at_shape("pose", {-1, 24, 3, 3});
-  const std::int64_t T = pose_a.shape[0];
+  // The result file through the library's reader (the contract: pose and tran float32, rotations and
+  // finite values checked); the truth's frame count must match it.
+  fusion::SequenceResult predicted = fusion::read_result(result);
+  const std::int64_t T = predicted.frames;
+  // A file without confidence or contact has none to plot (the reader fills zeros).
+  if (!result.contains("confidence")) predicted.confidence.clear();
+  if (!result.contains("contact")) predicted.contact.clear();
   if (!truth.contains("gt_pose"))
     throw Error(ErrorKind::kMissing, ts + ": no array 'gt_pose' (expected the true pose [T,24,3,3]; "
                                           "sensor files written by `robustcap synth` carry it)");
@@ -83,22 +89,10 @@ eval::SequenceReport evaluate_pair(const fs::path& result_path, const fs::path& 
   if (gt_pose_a.shape[0] != T)
     throw Error(ErrorKind::kShape, rs + ": pose has " + std::to_string(T) + " frames but " + ts + ": gt_pose has " +
                                        std::to_string(gt_pose_a.shape[0]) + ": expected equal frame counts");
-  if (T == 0) throw Error(ErrorKind::kShape, rs + ": pose is " + pose_a.shape_text() + ", expected at least one frame");
+  if (T == 0) throw Error(ErrorKind::kShape, rs + ": pose is [0,24,3,3], expected at least one frame");
 
-  const auto pose_v = pose_a.to_f32(rs + ": pose");
   const auto gt_pose_v = gt_pose_a.to_f32(ts + ": gt_pose");
-  check_finite(pose_v, rs + ": pose");
   check_finite(gt_pose_v, ts + ": gt_pose");
-  fusion::SequenceResult predicted;
-  predicted.frames = static_cast<int>(T);
-  predicted.pose = to_rotations(pose_v);
-  if (result.contains("tran")) predicted.p_camera_root = to_points(floats(result, "tran", {T, 3}));
-  if (result.contains("confidence")) predicted.confidence = floats(result, "confidence", {T});
-  if (result.contains("contact")) {
-    const auto c = floats(result, "contact", {T, 2});
-    predicted.contact.resize(static_cast<std::size_t>(T));
-    for (std::size_t t = 0; t < predicted.contact.size(); ++t) predicted.contact[t] = {c[2 * t], c[2 * t + 1]};
-  }
 
   eval::TruthSequence true_sequence;
   true_sequence.frames = static_cast<int>(T);
