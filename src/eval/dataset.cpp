@@ -9,6 +9,7 @@
 #include "robustcap/eval/test_set.h"
 #include "robustcap/fusion/estimator.h"
 #include "robustcap/fusion/method_weights.h"
+#include "robustcap/fusion/sequence_runner.h"
 
 namespace robustcap::eval {
 namespace {
@@ -41,6 +42,29 @@ std::string protocol_note(Dataset dataset) {
              "floor off; translation not evaluated";
   }
   return {};
+}
+
+// An entry as the estimator's input: its frames, its gravity (per frame for a moving camera) and
+// the first frame as the authors' evaluate.py passes it: TotalCapture first_frame, the others the
+// true root only (first_frame would also force the visual branch and an extra rnn6 step).
+fusion::SensorRecording to_recording(const TestEntry& e, const TestEntryInfo& info, const std::string& set_source,
+                                     const DatasetProtocol& protocol) {
+  const auto frames = static_cast<std::size_t>(info.frames);
+  fusion::SensorRecording r;
+  r.source = set_source + ": " + info.name;
+  r.frames = info.frames;
+  r.imu_ori.resize(frames * body::kNumImus * 9);
+  r.imu_acc.resize(frames * body::kNumImus * 3);
+  for (std::size_t s = 0; s < frames * body::kNumImus; ++s) {
+    for (int k = 0; k < 9; ++k) r.imu_ori[s * 9 + static_cast<std::size_t>(k)] = e.ori[s](k / 3, k % 3);
+    for (int d = 0; d < 3; ++d) r.imu_acc[s * 3 + static_cast<std::size_t>(d)] = e.acc[s][d];
+  }
+  r.kp2d = e.kp2d;
+  if (e.gravity.size() > 1) r.gravity_per_frame = e.gravity;
+  else r.gravity = e.gravity.front();
+  r.first_frame = protocol.first_frame_rule == FirstFrameRule::kFirstFrame;
+  if (protocol.first_frame_rule == FirstFrameRule::kFirstTran) r.first_tran = e.tran.front();
+  return r;
 }
 
 }  // namespace
@@ -146,9 +170,6 @@ DatasetRun run_dataset_protocol(const fs::path& data_dir, const fs::path& weight
                       " (sequence, view) entries");
   run.notes.push_back(protocol_note(options.dataset));
 
-  fusion::SensorFrame frame;
-  fusion::FrameOptions frame_options;
-  fusion::Estimate estimate;
   std::map<std::string, int> excluded_by;
   int evaluated = 0;
   for (std::size_t k = 0; k < set.entries().size(); ++k) {
@@ -161,58 +182,27 @@ DatasetRun run_dataset_protocol(const fs::path& data_dir, const fs::path& weight
     if (options.max_entries > 0 && evaluated >= options.max_entries) break;
     ++evaluated;
     const TestEntry e = set.load(k);
-    const auto frames = static_cast<std::size_t>(info.frames);
-    estimator.reset();
-    estimator.set_gravity(e.gravity.front());
-    std::vector<Mat3f> pose(frames * body::kNumJoints);
-    std::vector<Vec3f> tran(frames);
+    const fusion::SensorRecording recording = to_recording(e, info, set.source(), protocol);
+    fusion::SequenceResult online;
+    fusion::run_sequence(estimator, recording, online);
     SequenceReport report;
     report.name = info.name;
-    report.confidence.resize(frames);
-    report.contact.resize(frames);
-    for (std::size_t t = 0; t < frames; ++t) {
-      for (std::size_t n = 0; n < 33; ++n)
-        for (std::size_t d = 0; d < 3; ++d) frame.kp2d[n][d] = e.kp2d[(t * 33 + n) * 3 + d];
-      for (std::size_t i = 0; i < 6; ++i) {
-        frame.acc_camera[i] = e.acc[t * 6 + i];
-        frame.R_camera_bone[i] = e.ori[t * 6 + i];
-      }
-      if (e.gravity.size() > 1) estimator.set_gravity(e.gravity[t]);
-      // The first frame as the authors' evaluate.py passes it: TotalCapture first_frame, the others the
-      // true root only (first_frame would also force the visual branch and an extra rnn6 step).
-      frame_options.first_frame = t == 0 && protocol.first_frame_rule == FirstFrameRule::kFirstFrame;
-      frame_options.first_tran = std::nullopt;
-      if (t == 0 && protocol.first_frame_rule == FirstFrameRule::kFirstTran) frame_options.first_tran = e.tran[0];
-      const Status status = estimator.step(frame, frame_options, estimate);
-      if (!status.ok())
-        throw Error(status.kind(), set.source() + ": " + info.name + ": frame " + std::to_string(t) + ": " +
-                                       std::string(status.message()));
-      for (std::size_t j = 0; j < body::kNumJoints; ++j) pose[t * body::kNumJoints + j] = estimate.local_rotations[j];
-      tran[t] = estimate.p_camera_root;
-      report.confidence[t] = static_cast<float>(estimate.confidence);
-      report.contact[t] = {estimate.contact[0], estimate.contact[1]};
-    }
+    report.confidence = online.confidence;
+    report.contact = online.contact;
     MetricsOptions metrics_options;
     metrics_options.evaluate_translation = protocol.evaluate_translation;
-    const MotionView predicted{pose, tran, info.frames};
+    const MotionView predicted{online.pose, online.p_camera_root, info.frames};
     const MotionView truth{e.pose, e.tran, info.frames};
     report.metrics = evaluate_sequence(model, predicted, truth, metrics_options, info.name + " (estimate)",
                                        info.name + " (truth)");
     report.predicted_joints = posed_joints(model.body(), predicted);
     report.true_joints = posed_joints(model.body(), truth);
     if (options.refine) {
-      fusion::SequenceResult online;
-      online.frames = info.frames;
-      online.pose = std::move(pose);
-      online.p_camera_root = std::move(tran);
-      std::vector<float> imu_ori(frames * 6 * 9);
-      for (std::size_t s = 0; s < frames * 6; ++s)
-        for (int k = 0; k < 9; ++k) imu_ori[s * 9 + static_cast<std::size_t>(k)] = e.ori[s](k / 3, k % 3);
       refine::RefineInputs inputs;
       inputs.source = set.source() + ": " + info.name;
       inputs.frames = info.frames;
       inputs.kp2d = e.kp2d;
-      inputs.imu_ori = imu_ori;
+      inputs.imu_ori = recording.imu_ori;
       inputs.K = e.K.cast<double>();
       const fusion::SequenceResult refined = refine::refine_sequence(model.body(), *options.prior, inputs, online, *options.refine);
       const MotionView refined_view{refined.pose, refined.p_camera_root, info.frames};

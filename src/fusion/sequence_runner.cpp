@@ -114,8 +114,12 @@ void run_sequence(Estimator& estimator, const SensorRecording& recording, Sequen
                                 " frames (imu_ori T*54, imu_acc T*18, kp2d T*99 floats), got " +
                                 std::to_string(recording.imu_ori.size()) + ", " + std::to_string(recording.imu_acc.size()) +
                                 ", " + std::to_string(recording.kp2d.size()));
+  const bool per_frame_gravity = !recording.gravity_per_frame.empty();
+  if (per_frame_gravity && recording.gravity_per_frame.size() != static_cast<std::size_t>(T))
+    fail(ErrorKind::kShape, recording.source + ": gravity_per_frame: expected " + std::to_string(T) + " frames, got " +
+                                std::to_string(recording.gravity_per_frame.size()));
   estimator.reset();
-  if (recording.gravity) estimator.set_gravity(*recording.gravity);
+  if (!per_frame_gravity && recording.gravity) estimator.set_gravity(*recording.gravity);
 
   out.frames = T;
   out.fps = recording.fps;
@@ -130,6 +134,7 @@ void run_sequence(Estimator& estimator, const SensorRecording& recording, Sequen
   Estimate estimate;
   for (int t = 0; t < T; ++t) {
     load_frame(recording, t, frame);
+    if (per_frame_gravity) estimator.set_gravity(recording.gravity_per_frame[static_cast<std::size_t>(t)]);
     frame_options.first_frame = t == 0 && recording.first_frame;
     frame_options.first_tran = t == 0 ? recording.first_tran : std::nullopt;
     const Status status = estimator.step(frame, frame_options, estimate);
@@ -177,6 +182,9 @@ io::NpzFile to_sensor_npz(const SensorRecording& r) {
     throw Error(ErrorKind::kShape, r.source + ": expected " + std::to_string(T) + " frames of imu_ori, imu_acc and kp2d, got " +
                                        std::to_string(r.imu_ori.size()) + ", " + std::to_string(r.imu_acc.size()) + " and " +
                                        std::to_string(r.kp2d.size()) + " values");
+  if (!r.gravity_per_frame.empty())
+    throw Error(ErrorKind::kUnsupported, r.source + ": gravity_per_frame: the sensor file holds one gravity, got " +
+                                             std::to_string(r.gravity_per_frame.size()) + " (one per frame)");
   io::NpzFile npz(r.source);
   npz.set("imu_ori", io::NpyArray::from_f32({T, body::kNumImus, 3, 3}, r.imu_ori));
   npz.set("imu_acc", io::NpyArray::from_f32({T, body::kNumImus, 3}, r.imu_acc));

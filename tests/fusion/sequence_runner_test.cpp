@@ -121,6 +121,51 @@ TEST_F(SequenceRunner, MalformedFilesAreNamed) {
       << error_of(s);
 }
 
+// Per-frame gravity (a moving camera): each frame's gravity is set before its step, exactly as
+// stepping the estimator by hand; a constant one gives the run with `gravity`.
+TEST_F(SequenceRunner, PerFrameGravityIsSetBeforeEachStep) {
+  SensorRecording rec = read_sensor_recording(reference_sensors("seq_a_first_frame"));
+  Estimator estimator(weights, body);
+  SequenceResult constant, per_frame;
+  run_sequence(estimator, rec, constant);
+  SensorRecording moving = rec;
+  moving.gravity_per_frame.assign(static_cast<std::size_t>(rec.frames), *rec.gravity);
+  moving.gravity.reset();
+  run_sequence(estimator, moving, per_frame);
+  EXPECT_EQ(per_frame.pose, constant.pose);
+  EXPECT_EQ(per_frame.p_camera_root, constant.p_camera_root);
+
+  const Mat3f tilt = math::axis_angle_to_matrix<float>(Vec3f(0.0f, 0.0f, 0.002f));
+  for (int t = 1; t < rec.frames; ++t) moving.gravity_per_frame[t] = (tilt * moving.gravity_per_frame[t - 1]).normalized();
+  run_sequence(estimator, moving, per_frame);
+  Estimator by_hand(weights, body);
+  SensorFrame frame;
+  FrameOptions fo;
+  Estimate e;
+  for (int t = 0; t < rec.frames; ++t) {
+    for (int n = 0; n < 33; ++n)
+      for (int d = 0; d < 3; ++d) frame.kp2d[n][d] = rec.kp2d[(t * 33 + n) * 3 + d];
+    for (int i = 0; i < 6; ++i) {
+      for (int d = 0; d < 3; ++d) frame.acc_camera[i][d] = rec.imu_acc[(t * 6 + i) * 3 + d];
+      for (int k = 0; k < 9; ++k) frame.R_camera_bone[i](k / 3, k % 3) = rec.imu_ori[(t * 6 + i) * 9 + k];
+    }
+    fo.first_frame = t == 0 && rec.first_frame;
+    by_hand.set_gravity(moving.gravity_per_frame[t]);
+    ASSERT_TRUE(by_hand.step(frame, fo, e).ok());
+    ASSERT_EQ(e.p_camera_root, per_frame.p_camera_root[t]) << "frame " << t;
+  }
+  EXPECT_NE(per_frame.p_camera_root, constant.p_camera_root) << "the tilting gravity changed nothing";
+
+  moving.gravity_per_frame.pop_back();
+  try {
+    run_sequence(estimator, moving, per_frame);
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.kind(), ErrorKind::kShape);
+    EXPECT_NE(std::string(e.what()).find("gravity_per_frame: expected"), std::string::npos) << e.what();
+  }
+}
+
 TEST_F(SequenceRunner, InconsistentRecordingAndBadFrameAreNamed) {
   SensorRecording rec = read_sensor_recording(reference_sensors("seq_a_first_frame"));
   Estimator estimator(weights, body);

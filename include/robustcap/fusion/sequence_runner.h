@@ -31,6 +31,10 @@ struct SensorRecording {
   std::vector<float> imu_acc;      // frames * 6 * 3: free acceleration, m/s^2
   std::vector<float> kp2d;         // frames * 33 * 3: (x, y) on the z = 1 plane, confidence
   std::optional<Vec3f> gravity;    // unit "down" in the camera frame, when the file has it
+  // Unit "down" in the camera frame per frame (`frames` entries), for a camera that moves (the
+  // authors' test sets): set before each frame's step, in place of `gravity`. Not part of the sensor
+  // file; empty for what read_sensor_recording reads.
+  std::vector<Vec3f> gravity_per_frame;
   std::optional<Vec3f> first_tran; // frame-0 root position (camera frame, m), when known
   bool first_frame = true;         // treat frame 0 as a sequence start (spec §5.3)
 };
@@ -45,7 +49,8 @@ SensorRecording read_sensor_recording(const std::filesystem::path& path);
 
 // The sensor file of a recording: imu_ori, imu_acc, kp2d (float32), fps, first_frame, and gravity
 // and first_tran when known; what read_sensor_recording reads back bit for bit. Throws
-// robustcap::Error(kShape) when the arrays do not hold `frames` frames, (kIo) when it cannot write.
+// robustcap::Error(kShape) when the arrays do not hold `frames` frames, (kUnsupported) when the
+// recording has gravity_per_frame (the file holds one gravity), (kIo) when it cannot write.
 io::NpzFile to_sensor_npz(const SensorRecording& recording);
 void write_sensor_file(const std::filesystem::path& path, const SensorRecording& recording);
 
@@ -82,8 +87,10 @@ struct SequenceProgress {
   std::function<void(int done, int total)> report;
 };
 
-// Resets `estimator` (and sets the recording's gravity when it has one), steps it over every frame
-// and fills `out`. Throws robustcap::Error naming the source and frame when a frame is rejected.
+// Resets `estimator` (and sets the recording's gravity when it has one, or each frame's gravity
+// before its step when gravity_per_frame is given), steps it over every frame and fills `out`.
+// Throws robustcap::Error naming the source and frame when a frame is rejected, (kShape) when the
+// arrays or gravity_per_frame do not hold `frames` frames.
 void run_sequence(Estimator& estimator, const SensorRecording& recording, SequenceResult& out,
                   const SequenceProgress& progress = {});
 
