@@ -120,6 +120,9 @@ TEST_F(TakeCli, ASimulatedTakeExportsToFilesRunAssimpAndInfoRead) {
   EXPECT_TRUE(f32(dir_ / "replay.npz", "pose") == live_pose);
   EXPECT_TRUE(f32(dir_ / "replay.npz", "tran") == live_tran);
   EXPECT_EQ(io::read_npz(dir_ / "replay.npz").at("contact").shape, (std::vector<std::int64_t>{kClipFrames, 2}));
+  // ... which the library's result reader (fusion::read_result) takes like run's: convert reads it.
+  const CliResult cv = run_cli("convert " + (dir_ / "replay.npz").string() + " -o " + (dir_ / "replay.bvh").string());
+  EXPECT_EQ(cv.exit_code, 0) << cv.output;
 
   // The BVH in assimp: it opens, and its animation has the take's frame count.
   if (run_command("command -v assimp > /dev/null").exit_code == 0) {
