@@ -83,7 +83,7 @@ fusion::SensorFrame make_frame(float confidence) {
   const math::Mat3f upright = math::Vec3f(1.0f, -1.0f, -1.0f).asDiagonal();  // body Y-up in the camera's Y-down
   for (int i = 0; i < 6; ++i) {
     f.acc_camera[i] = math::Vec3f(u(rng), u(rng), u(rng));
-    f.R_camera_bone[i] = upright * math::axis_angle_to_matrix<float>(math::Vec3f(0.1f * u(rng), 0.1f * u(rng), 0.1f * u(rng)));
+    f.camera_R_bone[i] = upright * math::axis_angle_to_matrix<float>(math::Vec3f(0.1f * u(rng), 0.1f * u(rng), 0.1f * u(rng)));
   }
   return f;
 }

@@ -468,7 +468,7 @@ void fill_frame(const float* ori, const float* acc, const float* kp, bool no_vis
   }
   for (int i = 0; i < kNumImus; ++i) {
     for (int d = 0; d < 3; ++d) frame.acc_camera[i][d] = acc[i * 3 + d];
-    for (int k = 0; k < 9; ++k) frame.R_camera_bone[i](k / 3, k % 3) = ori[i * 9 + k];
+    for (int k = 0; k < 9; ++k) frame.camera_R_bone[i](k / 3, k % 3) = ori[i * 9 + k];
   }
 }
 

@@ -20,7 +20,7 @@ int main(int argc, char** argv) {
     estimator.set_gravity(math::Vec3f(0.0f, 1.0f, 0.0f));  // a level camera: "down" is +y (OpenCV)
     fusion::SensorFrame frame;
     // Every bone upright, seen from the front: camera_R_bone turns the body's +Y up into the camera's -y.
-    for (auto& R : frame.R_camera_bone) R = math::Vec3f(-1.0f, -1.0f, 1.0f).asDiagonal();
+    for (auto& R : frame.camera_R_bone) R = math::Vec3f(-1.0f, -1.0f, 1.0f).asDiagonal();
     for (int n = 0; n < body::kNumLandmarks; ++n)
       frame.kp2d[n] = {0.01f * static_cast<float>(n % 5), 0.02f * static_cast<float>(n / 5) - 0.3f, 0.0f};
     fusion::FrameOptions options;

@@ -229,7 +229,7 @@ Status Estimator::validate_frame(const SensorFrame& frame, const FrameOptions& f
 void Estimator::State::fill_imu_blocks(const FrameContext& f) noexcept {
   for (int i = 0; i < kNumImus; ++i) {
     const Vec3f a_root = f.Rt * f.frame.acc_camera[i];
-    const Mat3f o_root = f.Rt * f.frame.R_camera_bone[i];
+    const Mat3f o_root = f.Rt * f.frame.camera_R_bone[i];
     for (int d = 0; d < 3; ++d) {
       imu_root[3 * i + d] = a_root[d];
       imu_camera[3 * i + d] = f.frame.acc_camera[i][d];
@@ -237,7 +237,7 @@ void Estimator::State::fill_imu_blocks(const FrameContext& f) noexcept {
     for (int r = 0; r < 3; ++r)
       for (int col = 0; col < 3; ++col) {
         imu_root[kAccFloats + 9 * i + 3 * r + col] = o_root(r, col);
-        imu_camera[kAccFloats + 9 * i + 3 * r + col] = f.frame.R_camera_bone[i](r, col);
+        imu_camera[kAccFloats + 9 * i + 3 * r + col] = f.frame.camera_R_bone[i](r, col);
       }
   }
 }
@@ -434,7 +434,7 @@ Status Estimator::step(const SensorFrame& frame, const FrameOptions& fo, Estimat
   const EstimatorOptions& o = options_;
 
   // Step 1: c as the float64 mean of the float32 confidences; R = camera_R_root.
-  const Mat3f& R = frame.R_camera_bone[body::kRootImu];
+  const Mat3f& R = frame.camera_R_bone[body::kRootImu];
   const FrameContext f{*weights_, *body_, o, camera_gravity_, frame, fo, mean_confidence(frame.kp2d), R, R.transpose()};
   const bool visual = f.c > o.conf_lo || fo.first_frame;
   // The only input that makes the visual branch ill-defined: a degenerate bbox (rnn4 would see inf).

@@ -36,7 +36,7 @@ Status check_sensor_frame(const SensorFrame& frame, int frame_index) noexcept {
     if (!a.allFinite())
       return Status::failure(ErrorKind::kValue, "%s: expected finite values, got (%g, %g, %g)",
                              Where("imu_acc", frame_index, "imu", i).c_str(), double(a[0]), double(a[1]), double(a[2]));
-    const Mat3f& R = frame.R_camera_bone[i];
+    const Mat3f& R = frame.camera_R_bone[i];
     if (!R.allFinite())
       return Status::failure(ErrorKind::kValue, "%s: expected finite values, got a NaN or inf",
                              Where("imu_ori", frame_index, "imu", i).c_str());

@@ -46,7 +46,7 @@ void load_frame(const SensorRecording& r, int t, SensorFrame& frame) noexcept {
     for (int d = 0; d < 3; ++d) frame.kp2d[n][d] = kp[(t * body::kNumLandmarks + n) * 3 + d];
   for (int i = 0; i < body::kNumImus; ++i) {
     for (int d = 0; d < 3; ++d) frame.acc_camera[i][d] = acc[(t * body::kNumImus + i) * 3 + d];
-    for (int k = 0; k < 9; ++k) frame.R_camera_bone[i](k / 3, k % 3) = ori[(t * body::kNumImus + i) * 9 + k];
+    for (int k = 0; k < 9; ++k) frame.camera_R_bone[i](k / 3, k % 3) = ori[(t * body::kNumImus + i) * 9 + k];
   }
 }
 

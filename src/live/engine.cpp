@@ -79,7 +79,7 @@ struct LiveEngine::Subject {
   void clear_inputs() noexcept {
     for (int n = 0; n < body::kNumLandmarks; ++n)
       frame.kp2d[n] = {static_cast<float>(n % 6) / 5.0f - 0.5f, static_cast<float>(n / 6) / 5.0f - 0.5f, 0.0f};
-    for (auto& R : frame.R_camera_bone) R = Mat3f::Identity();
+    for (auto& R : frame.camera_R_bone) R = Mat3f::Identity();
     for (auto& a : frame.acc_camera) a.setZero();
     seen = {};
   }
@@ -180,11 +180,11 @@ Status LiveEngine::handle(const Packet& packet, PoseFrame& out, HandleResult& re
     s.scratch_acc = imu.acc_camera;
   }
   fusion::SensorFrame& f = s.frame;
-  const auto previous_R = f.R_camera_bone;
+  const auto previous_R = f.camera_R_bone;
   const auto previous_acc = f.acc_camera;
   for (int i = 0; i < body::kNumImus; ++i)
     if (imu.present[i]) {
-      f.R_camera_bone[i] = s.scratch_R[i];
+      f.camera_R_bone[i] = s.scratch_R[i];
       f.acc_camera[i] = s.scratch_acc[i];
     }
   if (packet.type == PacketType::kAuthorsFrame) f.kp2d = packet.keypoints;
@@ -192,7 +192,7 @@ Status LiveEngine::handle(const Packet& packet, PoseFrame& out, HandleResult& re
   s.frame_options.first_tran.reset();
   const Status st = s.estimator.step(f, s.frame_options, s.estimate);
   if (!st) {
-    f.R_camera_bone = previous_R;  // a rejected frame leaves the held readings as they were
+    f.camera_R_bone = previous_R;  // a rejected frame leaves the held readings as they were
     f.acc_camera = previous_acc;
     return st;
   }

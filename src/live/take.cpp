@@ -10,7 +10,7 @@ namespace robustcap::live {
 namespace {
 
 void append_sensor_frame(const fusion::SensorFrame& f, fusion::SensorRecording& r) {
-  for (const Mat3f& R : f.R_camera_bone)
+  for (const Mat3f& R : f.camera_R_bone)
     for (int k = 0; k < 9; ++k) r.imu_ori.push_back(R(k / 3, k % 3));
   for (const Vec3f& a : f.acc_camera) r.imu_acc.insert(r.imu_acc.end(), {a.x(), a.y(), a.z()});
   for (const auto& kp : f.kp2d) r.kp2d.insert(r.kp2d.end(), kp.begin(), kp.end());

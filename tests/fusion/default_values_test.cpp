@@ -14,7 +14,7 @@ using test::OverGarbage;
 
 TEST(DefaultValues, SensorFrameStartsAtRestWithZeroAcceleration) {
   OverGarbage<fusion::SensorFrame> f;
-  expect_all_identity(f->R_camera_bone, "R_camera_bone");
+  expect_all_identity(f->camera_R_bone, "camera_R_bone");
   expect_all_zero(f->acc_camera, "acc_camera");
   for (const auto& kp : f->kp2d) EXPECT_TRUE(kp[0] == 0.0f && kp[1] == 0.0f && kp[2] == 0.0f);
 }

@@ -67,12 +67,12 @@ TEST(EstimatorFrame, InfiniteAccelerationRejected) {
   check_rejected([](SensorFrame& f, FrameOptions&) { f.acc_camera[3][1] = INFINITY; }, "imu_acc imu 3: expected finite values", 20);
 }
 TEST(EstimatorFrame, NaNOrientationRejected) {
-  check_rejected([](SensorFrame& f, FrameOptions&) { f.R_camera_bone[5](1, 1) = std::nanf(""); },
+  check_rejected([](SensorFrame& f, FrameOptions&) { f.camera_R_bone[5](1, 1) = std::nanf(""); },
                  "imu_ori imu 5: expected finite values", 30);
 }
 TEST(EstimatorFrame, NonRotationRejected) {
-  check_rejected([](SensorFrame& f, FrameOptions&) { f.R_camera_bone[2] *= 1.01f; }, "imu_ori imu 2: expected a rotation matrix", 45);
-  check_rejected([](SensorFrame& f, FrameOptions&) { f.R_camera_bone[0].row(0) *= -1.0f; }, "det", 45);
+  check_rejected([](SensorFrame& f, FrameOptions&) { f.camera_R_bone[2] *= 1.01f; }, "imu_ori imu 2: expected a rotation matrix", 45);
+  check_rejected([](SensorFrame& f, FrameOptions&) { f.camera_R_bone[0].row(0) *= -1.0f; }, "det", 45);
 }
 TEST(EstimatorFrame, ConfidenceOutOfRangeRejected) {
   check_rejected([](SensorFrame& f, FrameOptions&) { f.kp2d[32][2] = 1.5f; }, "kp2d landmark 32: expected a confidence in [0,1], got 1.5", 10);

@@ -47,7 +47,7 @@ struct ReferenceSequence {
     for (int i = 0; i < body::kNumImus; ++i) {
       for (int d = 0; d < 3; ++d) f.acc_camera[i][d] = accc[(t * 6 + i) * 3 + d];
       for (int r = 0; r < 3; ++r)
-        for (int c = 0; c < 3; ++c) f.R_camera_bone[i](r, c) = oric[((t * 6 + i) * 3 + r) * 3 + c];
+        for (int c = 0; c < 3; ++c) f.camera_R_bone[i](r, c) = oric[((t * 6 + i) * 3 + r) * 3 + c];
     }
     fo.first_frame = first_frame[t] != 0;
     fo.first_tran.reset();

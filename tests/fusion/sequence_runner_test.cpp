@@ -147,7 +147,7 @@ TEST_F(SequenceRunner, PerFrameGravityIsSetBeforeEachStep) {
       for (int d = 0; d < 3; ++d) frame.kp2d[n][d] = rec.kp2d[(t * 33 + n) * 3 + d];
     for (int i = 0; i < 6; ++i) {
       for (int d = 0; d < 3; ++d) frame.acc_camera[i][d] = rec.imu_acc[(t * 6 + i) * 3 + d];
-      for (int k = 0; k < 9; ++k) frame.R_camera_bone[i](k / 3, k % 3) = rec.imu_ori[(t * 6 + i) * 9 + k];
+      for (int k = 0; k < 9; ++k) frame.camera_R_bone[i](k / 3, k % 3) = rec.imu_ori[(t * 6 + i) * 9 + k];
     }
     fo.first_frame = t == 0 && rec.first_frame;
     by_hand.set_gravity(moving.gravity_per_frame[t]);

@@ -23,7 +23,7 @@ struct SensorFrame {
   // Free accelerations (gravity removed), m/s^2, in IMU order (root IMU last).
   std::array<Vec3f, body::kNumImus> acc_camera = math::zero_vectors<body::kNumImus>();
   // camera_R_bone of the bone carrying each IMU.
-  std::array<Mat3f, body::kNumImus> R_camera_bone = math::identity_matrices<body::kNumImus>();
+  std::array<Mat3f, body::kNumImus> camera_R_bone = math::identity_matrices<body::kNumImus>();
 };
 
 // The tolerance of every rotation robustcap reads (sensor frames, result poses, live packets,
@@ -39,7 +39,7 @@ struct RotationDeviation {
 };
 RotationDeviation rotation_deviation(const Mat3f& R) noexcept;
 
-// Checks a frame: every value finite, every R_camera_bone a rotation within kRotationTolerance,
+// Checks a frame: every value finite, every camera_R_bone a rotation within kRotationTolerance,
 // every landmark confidence in [0, 1]. The failure (ErrorKind::kValue) names the entry in the sensor
 // file's vocabulary, with the frame when `frame_index` >= 0: "imu_ori frame 12 imu 5: expected a
 // rotation matrix (|R^T R - I| and |det - 1| <= 0.001), got |R^T R - I| = 0.0201, det = 1.03",
