@@ -69,7 +69,9 @@ TEST(Safetensors, RoundTripWithMetadata) {
   for (const auto& [name, t] : tensors) {
     SCOPED_TRACE(name);
     EXPECT_EQ(back.tensors.at(name).shape, t.shape);
-    EXPECT_EQ(0, std::memcmp(back.tensors.at(name).values.data(), t.values.data(), t.values.size() * 4));
+    ASSERT_EQ(back.tensors.at(name).values.size(), t.values.size());
+    // Bit for bit (memcmp, not ==: a NaN must come back as the same NaN); an empty tensor has no data pointer.
+    if (!t.values.empty()) EXPECT_EQ(0, std::memcmp(back.tensors.at(name).values.data(), t.values.data(), t.values.size() * 4));
   }
   // The data buffer starts 8-byte aligned.
   const auto bytes = detail::read_file_bytes(dir / "w.safetensors");
