@@ -132,6 +132,27 @@ def test_authors_pt_checkpoint_matches_cli_run(files):
     assert_same_result(robustcap.run_sequence(files["sensors"], w), files["authors_pt"])
 
 
+REFERENCE = SOURCE_DIR / "tests" / "data" / "reference"
+
+
+@pytest.mark.parametrize("sequence", ["seq_a_first_frame", "seq_b_first_tran", "seq_c_long_occlusion",
+                                      "seq_d_first_frame_occluded"])
+def test_reference_sequences_match_cli_run(sequence, tmp_path):
+    """The authors' reference sequences (tests/data/reference/w64, their weights and the SMPL-layout
+    stand-in body), as the sensor file `robustcap run` reads: the module's result is the CLI's."""
+    with np.load(REFERENCE / "w64" / f"{sequence}.npz") as ref:
+        arrays = {"imu_ori": ref["oric"], "imu_acc": ref["accc"], "kp2d": ref["j2dc"], "gravity": ref["gravityc"],
+                  "fps": np.float64(60.0), "first_frame": np.bool_(ref["first_frame"][0])}
+        if ref["has_first_tran"][0]:
+            arrays["first_tran"] = ref["first_tran"][0].astype(np.float32)
+    sensors = tmp_path / "sensors.npz"
+    np.savez(sensors, **arrays)
+    body = REFERENCE / "smpl_synth.npz"
+    cli("run", sensors, "-q", "--weights", AUTHORS_PT, "--body", body, "-o", tmp_path / "cli.npz")
+    result = robustcap.run_sequence(sensors, robustcap.Weights(AUTHORS_PT), robustcap.Body.load_smpl(body))
+    assert_same_result(result, tmp_path / "cli.npz")
+
+
 def test_run_sequence_on_numpy_arrays_matches_cli_run(files, weights):
     with np.load(files["sensors"]) as s:
         recording = robustcap.SensorRecording(
