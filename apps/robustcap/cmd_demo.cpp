@@ -184,12 +184,7 @@ int run_demo(const DemoArgs& args) {
   fusion::SequenceResult refined;
   refine::RefineReport refine_report;
   if (args.refine) {
-    refine::RefineInputs inputs;
-    inputs.source = recording.source;
-    inputs.frames = recording.frames;
-    inputs.kp2d = recording.kp2d;
-    inputs.imu_ori = recording.imu_ori;
-    inputs.K = camera.K.cast<double>();
+    const refine::RefineInputs inputs = refine::inputs_of(recording, camera.K.cast<double>(), recording.source);
     refined = refine_with_progress(body, *prior, inputs, fused, refine_options, refine_report, !args.quiet);
     if (!args.quiet)
       std::printf("demo: refined  %d frames, %.2f ms/frame\n", refined.frames, 1e3 * refine_report.seconds / refined.frames);

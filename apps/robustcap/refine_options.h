@@ -78,13 +78,8 @@ inline refine::RefineOptions refine_options(const RefineArgs& args) {
 // naming the file when it has neither). The spans point into `recording`: keep it alive.
 inline refine::RefineInputs refine_inputs(const RefineArgs& args, const io::NpzFile& sensor_file,
                                           const fusion::SensorRecording& recording) {
-  refine::RefineInputs inputs;
-  inputs.source = sensor_file.source();
-  inputs.frames = recording.frames;
-  inputs.kp2d = recording.kp2d;
-  inputs.imu_ori = recording.imu_ori;
-  inputs.K = args.K.empty() ? refine::read_camera_intrinsics(sensor_file) : refine::parse_intrinsics(args.K);
-  return inputs;
+  return refine::inputs_of(recording, args.K.empty() ? refine::read_camera_intrinsics(sensor_file) : refine::parse_intrinsics(args.K),
+                           sensor_file.source());
 }
 
 // "term  before  after" lines, then the reprojection error in pixels.

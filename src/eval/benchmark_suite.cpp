@@ -96,12 +96,7 @@ std::vector<SuiteRun> run_clip(const fusion::MethodWeights& weights, const body:
     fusion::Estimator estimator(weights, body, estimator_options);
     fusion::SequenceResult result;
     fusion::run_sequence(estimator, recording, result);
-    refine::RefineInputs inputs;
-    inputs.source = clip.name;
-    inputs.frames = recording.frames;
-    inputs.kp2d = recording.kp2d;
-    inputs.imu_ori = recording.imu_ori;
-    inputs.K = camera.K.cast<double>();
+    const refine::RefineInputs inputs = refine::inputs_of(recording, camera.K.cast<double>(), clip.name);
     const auto add_run = [&](const fusion::SequenceResult& r, const std::string& name, double refine_seconds) {
       SuiteRun run = measure(model, r, sensors);
       run.clip = clip.name;

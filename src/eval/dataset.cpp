@@ -198,12 +198,7 @@ DatasetRun run_dataset_protocol(const fs::path& data_dir, const fs::path& weight
     report.predicted_joints = posed_joints(model.body(), predicted);
     report.true_joints = posed_joints(model.body(), truth);
     if (options.refine) {
-      refine::RefineInputs inputs;
-      inputs.source = set.source() + ": " + info.name;
-      inputs.frames = info.frames;
-      inputs.kp2d = e.kp2d;
-      inputs.imu_ori = recording.imu_ori;
-      inputs.K = e.K.cast<double>();
+      const refine::RefineInputs inputs = refine::inputs_of(recording, e.K.cast<double>(), set.source() + ": " + info.name);
       const fusion::SequenceResult refined = refine::refine_sequence(model.body(), *options.prior, inputs, online, *options.refine);
       const MotionView refined_view{refined.pose, refined.p_camera_root, info.frames};
       report.refined_metrics = evaluate_sequence(model, refined_view, truth, metrics_options, info.name + " (refined)",

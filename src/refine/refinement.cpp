@@ -299,6 +299,16 @@ void RefineOptions::validate() const {
   check(threads >= 0, "threads must be >= 0");
 }
 
+RefineInputs inputs_of(const fusion::SensorRecording& recording, const math::Mat3d& K, std::string source) {
+  RefineInputs inputs;
+  inputs.source = std::move(source);
+  inputs.frames = recording.frames;
+  inputs.kp2d = recording.kp2d;
+  inputs.imu_ori = recording.imu_ori;
+  inputs.K = K;
+  return inputs;
+}
+
 math::Mat3d read_camera_intrinsics(const io::NpzFile& sensor_file) {
   if (!sensor_file.contains("cam_K")) {
     throw Error(ErrorKind::kMissing, sensor_file.source() +

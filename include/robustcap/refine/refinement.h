@@ -100,6 +100,10 @@ struct RefineInputs {
   math::Mat3d K = math::Mat3d::Identity();  // pixels
 };
 
+// The inputs of a sensor recording seen by a camera with intrinsics K (pixels), named `source` in
+// messages. The spans point into `recording`: keep it alive while the inputs are used.
+RefineInputs inputs_of(const fusion::SensorRecording& recording, const math::Mat3d& K, std::string source);
+
 // Reads the camera intrinsics `cam_K` [3,3] of a sensor file; throws robustcap::Error(kMissing)
 // naming the file when it has none ("pass --K fx,fy,cx,cy"), kValue when it is not a camera matrix.
 math::Mat3d read_camera_intrinsics(const io::NpzFile& sensor_file);
