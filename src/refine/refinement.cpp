@@ -482,7 +482,6 @@ fusion::SequenceResult refine_sequence(const body::BodyModel& body, const PosePr
       solver.linear_solver_type = ceres::CGNR;
       solver.preconditioner_type = ceres::IDENTITY;
       solver.max_linear_solver_iterations = 20;
-      solver.max_num_iterations = options.max_iterations;
       solver.num_threads = threads;
       solver.logging_type = ceres::SILENT;
       solver.minimizer_progress_to_stdout = false;
