@@ -22,7 +22,7 @@ packages=(
 
 missing=()
 for p in "${packages[@]}"; do
-  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+  [[ $(dpkg-query -W -f='${Status}' "$p" 2>/dev/null) == *"install ok installed" ]] || missing+=("$p")
 done
 # Debian's nodejs needs its npm package; a NodeSource nodejs already ships npm (and conflicts with it).
 command -v npm > /dev/null 2>&1 || missing+=(npm)

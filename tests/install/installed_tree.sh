@@ -25,7 +25,10 @@ done
 # The demo from the moved tree: its data root is the prefix's share/robustcap.
 cd "$work"
 unset ROBUSTCAP_DATA_DIR
-"$prefix/bin/robustcap" demo --help | grep -q "now $prefix/share/robustcap)" ||
+# (Each output is taken whole before it is searched: under pipefail, `grep -q` quitting at its first
+# match can kill the writer with SIGPIPE and fail the pipeline even though the text was there.)
+demo_help=$("$prefix/bin/robustcap" demo --help)
+[[ $demo_help == *"now $prefix/share/robustcap)"* ]] ||
   { echo "FAIL: the installed robustcap does not look for its data under $prefix/share/robustcap"; exit 1; }
 "$prefix/bin/robustcap" demo -q --frames 120 -o "$work/demo"
 [[ -s $work/demo/metrics.json && -s $work/demo/result.bvh ]] || { echo "FAIL: the installed demo wrote no results"; exit 1; }
@@ -50,8 +53,9 @@ echo "pkg-config consumer: $pc_out"
 cpack -G DEB -B "$work/deb" --config "$build_dir/CPackConfig.cmake" > "$work/cpack.log" 2>&1 ||
   { tail -20 "$work/cpack.log"; echo "FAIL: cpack -G DEB"; exit 1; }
 deb=$(ls "$work"/deb/robustcap_*.deb)
-dpkg-deb -I "$deb" | grep -E "^ (Package|Version|Depends):"
-dpkg-deb -I "$deb" | grep -q "^ Depends: .*libzip" || { echo "FAIL: $deb declares no dependencies"; exit 1; }
+deb_info=$(dpkg-deb -I "$deb")
+grep -E "^ (Package|Version|Depends):" <<< "$deb_info"
+grep -q "^ Depends: .*libzip" <<< "$deb_info" || { echo "FAIL: $deb declares no dependencies"; exit 1; }
 dpkg-deb -x "$deb" "$work/root"
 version=$("$work/root/usr/bin/robustcap" --version)
 [[ $version == "robustcap "* ]] || { echo "FAIL: robustcap --version from the package: $version"; exit 1; }
