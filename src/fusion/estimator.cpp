@@ -13,6 +13,7 @@
 #include "robustcap/math/filled.h"
 #include "robustcap/nn/method_constants.h"
 #include "robustcap/nn/recurrent_net.h"
+#include "estimator_state.h"
 
 namespace robustcap::fusion {
 namespace {
@@ -20,7 +21,10 @@ namespace {
 using body::kNumImus;
 using body::kNumJoints;
 using body::kNumLandmarks;
-using Landmarks = std::array<std::array<float, 3>, kNumLandmarks>;
+using detail::FrameContext;
+using detail::kFloorSamples;
+using detail::Landmarks;
+using State = detail::EstimatorState;
 
 // Network input layouts (spec §3.4): sizes of the blocks inside the input vectors.
 using nn::method::kAccFloats;       // 18
@@ -32,7 +36,6 @@ static_assert(nn::method::kImus == kNumImus && nn::method::kPoseJoints == kNumJo
               "the method's layouts count the body's IMUs, joints and landmarks");
 using nn::method::kVelocityScale;                                      // rnn3 predicts m/s divided by 3
 constexpr float kFps = static_cast<float>(nn::method::kNetworkFps);  // the networks run at 60 fps
-constexpr int kFloorSamples = 11;                          // floor frozen after this many samples
 constexpr int kFloorMeanSamples = 6;                       // the floor is the mean of the last 6
 constexpr std::array<int, kNumFeet> kFootJoint = {body::index(body::Joint::kLeftFoot),
                                                   body::index(body::Joint::kRightFoot)};
@@ -100,20 +103,6 @@ void reprojection_step(const Landmarks& k2, const std::array<Vec3f, kNumLandmark
   t += Vec3f(0.0f, 0.0f, bz / az);
 }
 
-// What every phase of one frame reads: the shared model, the options, the frame and the two
-// quantities of step 1 (c and R). Built on the stack by step(); references only.
-struct FrameContext {
-  const MethodWeights& weights;
-  const body::BodyModel& body;
-  const EstimatorOptions& options;
-  const Vec3f& camera_gravity;
-  const SensorFrame& frame;
-  const FrameOptions& frame_options;
-  double c;                   // mean landmark confidence (step 1)
-  const Mat3f& R;             // camera_R_root = the pelvis IMU's bone (step 1)
-  Mat3f Rt;                   // root_R_camera
-};
-
 // Step 13, run only when vision is trusted (c >= conf_hi): jump to or lerp toward p_c.
 void blend_toward_visual_root(const FrameContext& f, Estimate& e, Vec3f& t) noexcept {
   const EstimatorOptions& o = f.options;
@@ -141,61 +130,6 @@ void override_first_frame_root(const FrameContext& f, Estimate& e, Vec3f& t) noe
 }
 
 }  // namespace
-
-struct Estimator::State {
-  explicit State(const MethodWeights& w) {
-    nets.reserve(kNumNets);
-    for (int i = 0; i < kNumNets; ++i) nets.emplace_back(w.net(static_cast<Net>(i)));
-  }
-
-  // The phases of one frame (spec §5.4), in the order step() runs them. Each reads the scratch
-  // the previous ones left and writes its results into `e`; none allocates.
-  void fill_imu_blocks(const FrameContext& f) noexcept;                          // step 2
-  void run_visual_joints(const FrameContext& f, Estimate& e) noexcept;           // step 5
-  void run_visual_root(const FrameContext& f, Estimate& e) noexcept;             // rnn6, steps 5, 6
-  void run_inertial(const FrameContext& f, Estimate& e) noexcept;                // steps 3, 4
-  void fuse_joints(const FrameContext& f, Estimate& e) noexcept;                 // step 6
-  void predict_pose(const FrameContext& f, Estimate& e) noexcept;                // steps 7, 8
-  void feed_back_into_rnn2(const FrameContext& f, Estimate& e) noexcept;         // step 10
-  Vec3f integrate_root(const FrameContext& f, Estimate& e) noexcept;             // steps 11, 12
-  void correct_floor(const FrameContext& f, Estimate& e, Vec3f& t) noexcept;     // step 14
-  void compute_synthetic_landmarks(const FrameContext& f, Estimate& e, const Vec3f& t) noexcept;  // step 17
-  void run_vision_updater(const FrameContext& f, Estimate& e) noexcept;          // step 19
-
-  // One step of network n on the first in_size floats of `input`, into `output`.
-  void run(const FrameContext& f, Net n, int in_size, Estimate& e) noexcept {
-    nn::step(f.weights.net(n), nets[index(n)], std::span<const float>(input.data(), in_size),
-             std::span<float>(output.data(), net_output_size(n)));
-    ++e.net_steps[index(n)];
-  }
-  void put_imu(const std::array<float, kImuFloats>& imu) noexcept { std::copy(imu.begin(), imu.end(), input.begin()); }
-  std::span<float> input_block(int offset, int size) noexcept { return std::span<float>(input).subspan(offset, size); }
-
-  // Sequence state (spec §5.2).
-  std::vector<nn::RecurrentState> nets;  // by Net index
-  bool has_last_foot_offsets = false;
-  std::array<Vec3f, kNumFeet> last_foot_offsets = math::zero_vectors<kNumFeet>();
-  bool has_last_tran = false;
-  Vec3f last_tran = Vec3f::Zero();
-  std::array<Vec3f, kFloorSamples> floor = math::zero_vectors<kFloorSamples>();
-  int floor_len = 0;
-  bool first_reach = true;
-  // Live mode, kept across reset() like the original's class-level counter.
-  int update_vision_count = 0;
-  std::array<Vec3f, kNumLandmarks> cached_landmarks = math::zero_vectors<kNumLandmarks>();
-  std::array<Vec3f, kNumJoints> cached_joints = math::zero_vectors<kNumJoints>();
-
-  // Scratch, sized once.
-  std::array<float, kImuFloats> imu_root{};    // [a^r, o^r]
-  std::array<float, kImuFloats> imu_camera{};  // [a^c, o^c]
-  std::array<float, nn::method::kLargestInput> input{};    // the largest net input (rnn6)
-  std::array<float, nn::method::kLargestOutput> output{};  // the largest net output (rnn7)
-  std::array<Vec3f, kNumBodyJoints> visual_joints_root = math::zero_vectors<kNumBodyJoints>();
-  std::array<Mat3f, kNumJoints> root_G = math::identity_matrices<kNumJoints>();      // rnn7 globals, root frame
-  std::array<Mat3f, kNumJoints> global = math::identity_matrices<kNumJoints>();      // mesh FK globals, camera frame
-  std::array<Vec3f, kNumJoints> bone_joints = math::zero_vectors<kNumJoints>();
-  Landmarks synthetic{};
-};
 
 Estimator::Estimator(const MethodWeights& weights, const body::BodyModel& body, EstimatorOptions options)
     : weights_(&weights), body_(&body), options_(options), camera_gravity_(options.camera_gravity) {
@@ -226,7 +160,22 @@ Status Estimator::validate_frame(const SensorFrame& frame, const FrameOptions& f
   return {};
 }
 
-void Estimator::State::fill_imu_blocks(const FrameContext& f) noexcept {
+Status Estimator::step(const SensorFrame& frame, const FrameOptions& fo, Estimate& out) noexcept {
+  State& s = *state_;
+  if (Status v = s.begin_frame(*weights_, *body_, options_, camera_gravity_, frame, fo, out); !v.ok()) return v;
+  for (int round = 0; round < detail::kFrameRounds; ++round) {
+    for (int i = 0; i < kNumNets; ++i) {
+      const auto n = static_cast<Net>(i);
+      if (s.wanted(n)) nn::step(weights_->net(n), s.nets[i], s.call_input(n), s.call_output(n));
+    }
+    s.end_round(round);
+  }
+  return {};
+}
+
+namespace detail {
+
+void EstimatorState::fill_imu_blocks(const FrameContext& f) noexcept {
   for (int i = 0; i < kNumImus; ++i) {
     const Vec3f a_root = f.Rt * f.frame.acc_camera[i];
     const Mat3f o_root = f.Rt * f.frame.camera_R_bone[i];
@@ -242,67 +191,142 @@ void Estimator::State::fill_imu_blocks(const FrameContext& f) noexcept {
   }
 }
 
-// Expects the normalised landmarks in the input buffer (step() put them there).
-void Estimator::State::run_visual_joints(const FrameContext& f, Estimate& e) noexcept {
-  e.branches.visual = true;
-  put_imu(imu_camera);
-  run(f, Net::kRnn4, net_input_size(Net::kRnn4), e);
-  get_joints(output, e.visual_joints_camera);
-  for (int n = 0; n < kNumBodyJoints; ++n) visual_joints_root[n] = f.Rt * e.visual_joints_camera[n];
+Status EstimatorState::begin_frame(const MethodWeights& weights, const body::BodyModel& body,
+                                   const EstimatorOptions& o, const Vec3f& camera_gravity, const SensorFrame& frame,
+                                   const FrameOptions& fo, Estimate& e) noexcept {
+  calls.fill(false);
+  if (Status v = Estimator::validate_frame(frame, fo); !v.ok()) return v;
+  // Step 1: c as the float64 mean of the float32 confidences; R = camera_R_root.
+  const Mat3f& R = frame.camera_R_bone[body::kRootImu];
+  const double c = mean_confidence(frame.kp2d);
+  const bool visual = c > o.conf_lo || fo.first_frame;
+  // The only input that makes the visual branch ill-defined: a degenerate bbox (rnn4 would see inf).
+  // Checked before any state changes; the normalised landmarks go straight into rnn4's input.
+  if (visual && !normalise_landmarks(frame.kp2d, input_block(Net::kRnn4, kImuFloats, kLandmarkFloats)))
+    return Status::failure(ErrorKind::kValue,
+                           "kp2d: expected landmarks spanning a non-empty box for the visual branch, got a "
+                           "bbox scale of 0 (all 33 points coincide)");
+  const FrameContext& f = frame_context.emplace(FrameContext{weights, body, o, camera_gravity, frame, fo, c, R, R.transpose()});
+  estimate = &e;
+  e.branches = Branches{};
+  e.net_steps.fill(0);
+  e.confidence = f.c;
+  e.has_visual_root = false;
+  e.visual_weight = 0;
+
+  // Step 2: root-frame and camera-frame IMU blocks.
+  fill_imu_blocks(f);
+  // Round 0: rnn4 (step 5) beside rnn2 (step 3): the spec's order (rnn2, rnn3, then rnn4) does not
+  // matter, each net has its own state and rnn4 reads no rnn2/rnn3 output.
+  if (visual) {
+    e.branches.visual = true;
+    std::copy(imu_camera.begin(), imu_camera.end(), net_input[index(Net::kRnn4)].begin());
+    want(Net::kRnn4);
+  }
+  std::copy(imu_root.begin(), imu_root.end(), net_input[index(Net::kRnn2)].begin());
+  want(Net::kRnn2);
+  return {};
 }
 
-// rnn6 on real data: [a^c, o^c, raw landmarks, rnn4 joints] -> p_c.
-void Estimator::State::run_visual_root(const FrameContext& f, Estimate& e) noexcept {
-  put_imu(imu_camera);
-  put_landmarks(f.frame.kp2d, input_block(kImuFloats, kLandmarkFloats));
-  put_joints(e.visual_joints_camera, input_block(kImuFloats + kLandmarkFloats, kJointFloats));
-  run(f, Net::kRnn6, net_input_size(Net::kRnn6), e);
-  e.visual_root_camera = Vec3f(output[0], output[1], output[2]);
-  e.has_visual_root = true;
+void EstimatorState::end_round(int round) noexcept {
+  const FrameContext& f = *frame_context;
+  Estimate& e = *estimate;
+  switch (round) {
+    case 0:
+      read_inertial_and_visual_joints(f, e);
+      calls.fill(false);
+      // Step 4's input: rnn3 on [a^r, o^r, rnn2 joints].
+      std::copy(imu_root.begin(), imu_root.end(), net_input[index(Net::kRnn3)].begin());
+      put_joints(e.inertial_joints_root, input_block(Net::kRnn3, kImuFloats, kJointFloats));
+      want(Net::kRnn3);
+      fuse_joints(f, e);
+      // Step 7's inputs: rnn7 and rnn8 both on [a^r, o^r, fused joints].
+      for (const Net n : {Net::kRnn7, Net::kRnn8}) {
+        std::copy(imu_root.begin(), imu_root.end(), net_input[index(n)].begin());
+        put_joints(e.fused_joints_root, input_block(n, kImuFloats, kJointFloats));
+        want(n);
+      }
+      break;
+    case 1:
+      read_pose(f, e);
+      if (ran(Net::kRnn6, e)) read_visual_root(e);
+      calls.fill(false);
+      // The first frame's second rnn6 step, on the same input.
+      if (rnn6_steps_left > 0) want(Net::kRnn6);
+      break;
+    case 2:
+      if (ran(Net::kRnn6, e)) read_visual_root(e);
+      calls.fill(false);
+      root_and_updater(f, e);
+      break;
+    default:
+      // The vision updater: rnn6's output is discarded, rnn4's recorded.
+      (void)ran(Net::kRnn6, e);
+      if (ran(Net::kRnn4, e)) get_joints(output_of(Net::kRnn4), e.updater_visual_joints_camera);
+      calls.fill(false);
+      finish_frame(e);
+      break;
+  }
 }
 
-void Estimator::State::run_inertial(const FrameContext& f, Estimate& e) noexcept {
+void EstimatorState::read_inertial_and_visual_joints(const FrameContext& f, Estimate& e) noexcept {
+  if (ran(Net::kRnn4, e)) {
+    get_joints(output_of(Net::kRnn4), e.visual_joints_camera);
+    for (int n = 0; n < kNumBodyJoints; ++n) visual_joints_root[n] = f.Rt * e.visual_joints_camera[n];
+  }
   // Step 3: rnn2 (inertial joints, root frame).
-  put_imu(imu_root);
-  run(f, Net::kRnn2, net_input_size(Net::kRnn2), e);
-  get_joints(output, e.inertial_joints_root);
-  // Step 4: rnn3 (root velocity / 3, root frame).
-  put_joints(e.inertial_joints_root, input_block(kImuFloats, kJointFloats));
-  run(f, Net::kRnn3, net_input_size(Net::kRnn3), e);
-  e.root_velocity_div3_root = Vec3f(output[0], output[1], output[2]);
+  if (ran(Net::kRnn2, e)) get_joints(output_of(Net::kRnn2), e.inertial_joints_root);
 }
 
-// Includes the extra first-frame rnn6 step of step 5, which comes before the fusion's own.
-void Estimator::State::fuse_joints(const FrameContext& f, Estimate& e) noexcept {
+// Step 6, and how many rnn6 steps on real data this frame takes: the extra first-frame step of
+// step 5 and the fusion's own, both on [a^c, o^c, raw landmarks, rnn4 joints].
+void EstimatorState::fuse_joints(const FrameContext& f, Estimate& e) noexcept {
   const EstimatorOptions& o = f.options;
+  rnn6_steps_left = 0;
   if (e.branches.visual && f.frame_options.first_frame) {
     e.branches.rnn6_first_frame = true;
-    run_visual_root(f, e);
+    ++rnn6_steps_left;
   }
   if (f.c >= o.conf_hi) {
     e.branches.high = true;
     e.fused_joints_root = visual_joints_root;
-    run_visual_root(f, e);
+    ++rnn6_steps_left;
   } else if (f.c > o.conf_lo) {
     e.branches.lerp = true;
     e.visual_weight = (f.c - o.conf_lo) / (o.conf_hi - o.conf_lo);
     const float w_inertial = static_cast<float>(1.0 - e.visual_weight), w_visual = static_cast<float>(e.visual_weight);
     for (int n = 0; n < kNumBodyJoints; ++n) e.fused_joints_root[n] = e.inertial_joints_root[n] * w_inertial + visual_joints_root[n] * w_visual;
-    run_visual_root(f, e);
+    ++rnn6_steps_left;
   } else {
     e.branches.low = true;
     e.fused_joints_root = e.inertial_joints_root;
   }
+  if (rnn6_steps_left > 0) {
+    std::copy(imu_camera.begin(), imu_camera.end(), net_input[index(Net::kRnn6)].begin());
+    put_landmarks(f.frame.kp2d, input_block(Net::kRnn6, kImuFloats, kLandmarkFloats));
+    put_joints(e.visual_joints_camera, input_block(Net::kRnn6, kImuFloats + kLandmarkFloats, kJointFloats));
+    want(Net::kRnn6);
+  }
 }
 
-void Estimator::State::predict_pose(const FrameContext& f, Estimate& e) noexcept {
+// rnn6 on real data -> p_c.
+void EstimatorState::read_visual_root(Estimate& e) noexcept {
+  const std::span<const float> out = output_of(Net::kRnn6);
+  e.visual_root_camera = Vec3f(out[0], out[1], out[2]);
+  e.has_visual_root = true;
+  --rnn6_steps_left;
+}
+
+void EstimatorState::read_pose(const FrameContext& f, Estimate& e) noexcept {
+  // Step 4: rnn3 (root velocity / 3, root frame).
+  if (ran(Net::kRnn3, e)) {
+    const std::span<const float> v = output_of(Net::kRnn3);
+    e.root_velocity_div3_root = Vec3f(v[0], v[1], v[2]);
+  }
   // Step 7: rnn7 (6D global rotations, root frame) and rnn8 (contact).
-  put_imu(imu_root);
-  put_joints(e.fused_joints_root, input_block(kImuFloats, kJointFloats));
-  run(f, Net::kRnn7, net_input_size(Net::kRnn7), e);
-  std::copy_n(output.begin(), e.global_6d_root.size(), e.global_6d_root.begin());
-  run(f, Net::kRnn8, net_input_size(Net::kRnn8), e);
-  for (int k = 0; k < kNumFeet; ++k) e.contact[k] = sigmoid(output[k]);
+  if (ran(Net::kRnn7, e)) std::copy_n(output_of(Net::kRnn7).begin(), e.global_6d_root.size(), e.global_6d_root.begin());
+  if (ran(Net::kRnn8, e))
+    for (int k = 0; k < kNumFeet; ++k) e.contact[k] = sigmoid(output_of(Net::kRnn8)[k]);
 
   // Step 8: root-frame globals -> locals, then L_0 := R.
   for (int j = 0; j < kNumJoints; ++j) {
@@ -315,18 +339,17 @@ void Estimator::State::predict_pose(const FrameContext& f, Estimate& e) noexcept
 }
 
 // One-time feedback of the fused joints into rnn2's state (overwrites this frame's).
-void Estimator::State::feed_back_into_rnn2(const FrameContext& f, Estimate& e) noexcept {
+void EstimatorState::feed_back_into_rnn2(const FrameContext& f, Estimate& e) noexcept {
   if (f.c >= f.options.conf_hi && f.options.use_imu_updater && first_reach) {
     first_reach = false;
-    put_joints(e.fused_joints_root, input_block(0, kJointFloats));
-    nn::set_state_from_init_net(f.weights.net(Net::kRnn2), nets[index(Net::kRnn2)],
-                                std::span<const float>(input.data(), kJointFloats));
+    put_joints(e.fused_joints_root, init_input);
+    nn::set_state_from_init_net(f.weights.net(Net::kRnn2), nets[index(Net::kRnn2)], init_input);
     e.branches.feedback = true;
   }
 }
 
 // Returns the root after the displacement, t of step 12.
-Vec3f Estimator::State::integrate_root(const FrameContext& f, Estimate& e) noexcept {
+Vec3f EstimatorState::integrate_root(const FrameContext& f, Estimate& e) noexcept {
   // Step 11: feet from the bone FK of the root-frame globals, rotated into the camera frame.
   body::bone_forward_kinematics(f.body, root_G, bone_joints);
   for (int k = 0; k < kNumFeet; ++k) e.foot_offsets_camera[k] = f.R * bone_joints[kFootJoint[k]];
@@ -351,7 +374,7 @@ Vec3f Estimator::State::integrate_root(const FrameContext& f, Estimate& e) noexc
 }
 
 // Projections on gravity are vectors; the lower foot has the larger one.
-void Estimator::State::correct_floor(const FrameContext& f, Estimate& e, Vec3f& t) noexcept {
+void EstimatorState::correct_floor(const FrameContext& f, Estimate& e, Vec3f& t) noexcept {
   const EstimatorOptions& o = f.options;
   const FrameOptions& fo = f.frame_options;
   const Vec3f& g = f.camera_gravity;
@@ -386,7 +409,7 @@ void Estimator::State::correct_floor(const FrameContext& f, Estimate& e, Vec3f& 
 
 // FK of (L, t) and the 33 landmark sites (only those sites are skinned, not the whole mesh); in
 // live mode recomputed every live_update_frequency + 1 frames and cached in between.
-void Estimator::State::compute_synthetic_landmarks(const FrameContext& f, Estimate& e, const Vec3f& t) noexcept {
+void EstimatorState::compute_synthetic_landmarks(const FrameContext& f, Estimate& e, const Vec3f& t) noexcept {
   const EstimatorOptions& o = f.options;
   auto compute = [&] {
     body::forward_kinematics(f.body, e.local_rotations, t, global, e.synthetic_joints_camera);
@@ -407,88 +430,67 @@ void Estimator::State::compute_synthetic_landmarks(const FrameContext& f, Estima
   }
 }
 
-// rnn6 before rnn4 on the synthetic landmarks, confidence 1; outputs discarded except for the
-// record of rnn4's.
-void Estimator::State::run_vision_updater(const FrameContext& f, Estimate& e) noexcept {
+// The inputs of step 19: rnn6 on the synthetic landmarks (confidence 1) and the synthetic joints,
+// then rnn4 on the normalised synthetic landmarks.
+void EstimatorState::prepare_vision_updater(Estimate& e) noexcept {
   e.branches.vision_updater = true;
   for (int n = 0; n < kNumLandmarks; ++n) {
     const Vec3f& m = e.synthetic_landmarks_camera[n];
     synthetic[n] = {m.x() / m.z(), m.y() / m.z(), 1.0f};
   }
-  put_imu(imu_camera);
-  put_landmarks(synthetic, input_block(kImuFloats, kLandmarkFloats));
+  std::copy(imu_camera.begin(), imu_camera.end(), net_input[index(Net::kRnn6)].begin());
+  put_landmarks(synthetic, input_block(Net::kRnn6, kImuFloats, kLandmarkFloats));
+  float* joints = net_input[index(Net::kRnn6)].data() + kImuFloats + kLandmarkFloats;
   for (int n = 0; n < kNumBodyJoints; ++n)
-    for (int d = 0; d < 3; ++d) input[kImuFloats + kLandmarkFloats + 3 * n + d] = e.synthetic_joints_camera[n + 1][d] - e.synthetic_joints_camera[0][d];
-  run(f, Net::kRnn6, net_input_size(Net::kRnn6), e);
+    for (int d = 0; d < 3; ++d) joints[3 * n + d] = e.synthetic_joints_camera[n + 1][d] - e.synthetic_joints_camera[0][d];
+  want(Net::kRnn6);
   // A synthetic bbox cannot be degenerate unless the body collapsed to a point; then rnn4 keeps
   // its state rather than swallowing inf.
-  if (normalise_landmarks(synthetic, input_block(kImuFloats, kLandmarkFloats))) {
-    run(f, Net::kRnn4, net_input_size(Net::kRnn4), e);
-    get_joints(output, e.updater_visual_joints_camera);
+  if (normalise_landmarks(synthetic, input_block(Net::kRnn4, kImuFloats, kLandmarkFloats))) {
+    std::copy(imu_camera.begin(), imu_camera.end(), net_input[index(Net::kRnn4)].begin());
+    want(Net::kRnn4);
   }
 }
 
-Status Estimator::step(const SensorFrame& frame, const FrameOptions& fo, Estimate& out) noexcept {
-  if (Status v = validate_frame(frame, fo); !v.ok()) return v;
-  State& s = *state_;
-  const EstimatorOptions& o = options_;
+// Everything between the pose and the vision updater's network steps: steps 10-18, then the
+// updater's inputs (step 19) when it runs.
+void EstimatorState::root_and_updater(const FrameContext& f, Estimate& e) noexcept {
+  const EstimatorOptions& o = f.options;
+  feed_back_into_rnn2(f, e);  // step 10
 
-  // Step 1: c as the float64 mean of the float32 confidences; R = camera_R_root.
-  const Mat3f& R = frame.camera_R_bone[body::kRootImu];
-  const FrameContext f{*weights_, *body_, o, camera_gravity_, frame, fo, mean_confidence(frame.kp2d), R, R.transpose()};
-  const bool visual = f.c > o.conf_lo || fo.first_frame;
-  // The only input that makes the visual branch ill-defined: a degenerate bbox (rnn4 would see inf).
-  // Checked before any state changes; the normalised landmarks stay in the input buffer for step 5.
-  if (visual && !normalise_landmarks(frame.kp2d, s.input_block(kImuFloats, kLandmarkFloats)))
-    return Status::failure(ErrorKind::kValue,
-                           "kp2d: expected landmarks spanning a non-empty box for the visual branch, got a "
-                           "bbox scale of 0 (all 33 points coincide)");
-
-  Estimate& e = out;
-  e.branches = Branches{};
-  e.net_steps.fill(0);
-  e.confidence = f.c;
-  e.has_visual_root = false;
-  e.visual_weight = 0;
-
-  // Step 2: root-frame and camera-frame IMU blocks.
-  s.fill_imu_blocks(f);
-  // Step 5 first: the spec's order (rnn2, rnn3, then rnn4) does not matter, each net has its own
-  // state and rnn4 reads no rnn2/rnn3 output.
-  if (visual) s.run_visual_joints(f, e);
-  s.run_inertial(f, e);  // steps 3, 4
-  s.fuse_joints(f, e);   // step 6
-  s.predict_pose(f, e);  // steps 7, 8
-  s.feed_back_into_rnn2(f, e);  // step 10
-
-  Vec3f t = s.integrate_root(f, e);  // steps 11, 12
+  Vec3f t = integrate_root(f, e);  // steps 11, 12
   e.root_after_displacement = t;
   if (f.c >= o.conf_hi) blend_toward_visual_root(f, e, t);  // step 13
   e.root_after_blend = t;
-  if (o.use_flat_floor) s.correct_floor(f, e, t);  // step 14
+  if (o.use_flat_floor) correct_floor(f, e, t);  // step 14
   e.root_after_floor = t;
   override_first_frame_root(f, e, t);  // step 15
   e.root_after_override = t;
   // Step 16.
-  s.last_foot_offsets = e.foot_offsets_camera;
-  s.has_last_foot_offsets = true;
+  last_foot_offsets = e.foot_offsets_camera;
+  has_last_foot_offsets = true;
 
-  if (o.use_reprojection || o.use_vision_updater) s.compute_synthetic_landmarks(f, e, t);  // step 17
+  if (o.use_reprojection || o.use_vision_updater) compute_synthetic_landmarks(f, e, t);  // step 17
   if (o.use_reprojection && f.c > o.conf_lo) {  // step 18
     e.branches.reproj = true;
-    reprojection_step(frame.kp2d, e.synthetic_landmarks_camera, static_cast<float>(o.reprojection_smooth), t);
+    reprojection_step(f.frame.kp2d, e.synthetic_landmarks_camera, static_cast<float>(o.reprojection_smooth), t);
   }
   e.root_after_reprojection = t;
+  root = t;
   // Step 19: keeps rnn4 and rnn6 warm while vision is unusable.
-  if (o.use_vision_updater && f.c <= o.conf_lo && (!o.live || s.update_vision_count == o.live_update_frequency))
-    s.run_vision_updater(f, e);
-
-  // Step 20.
-  s.last_tran = t;
-  s.has_last_tran = true;
-  e.p_camera_root = t;
-  e.floor_samples = s.floor_len;
-  return {};
+  if (o.use_vision_updater && f.c <= o.conf_lo && (!o.live || update_vision_count == o.live_update_frequency))
+    prepare_vision_updater(e);
 }
 
+// Step 20.
+void EstimatorState::finish_frame(Estimate& e) noexcept {
+  last_tran = root;
+  has_last_tran = true;
+  e.p_camera_root = root;
+  e.floor_samples = floor_len;
+  frame_context.reset();
+  estimate = nullptr;
+}
+
+}  // namespace detail
 }  // namespace robustcap::fusion

@@ -6,9 +6,12 @@
 
 #include "robustcap/base/error.h"
 #include "robustcap/fusion/sensor_frame.h"
+#include "recording_frames.h"
 
 namespace robustcap::fusion {
 namespace {
+
+using detail::load_frame;
 
 constexpr float kGravityNormTolerance = 0.01f;
 
@@ -35,19 +38,6 @@ std::optional<Vec3f> optional_vec3(const io::NpzFile& npz, const std::string& ke
   const Vec3f x(v[0], v[1], v[2]);
   if (!x.allFinite()) fail(ErrorKind::kValue, npz.source() + ": " + key + ": expected finite values, got a NaN or inf");
   return x;
-}
-
-// Frame t of the recording's flat arrays (sizes checked by the caller).
-void load_frame(const SensorRecording& r, int t, SensorFrame& frame) noexcept {
-  const float* kp = r.kp2d.data();
-  const float* acc = r.imu_acc.data();
-  const float* ori = r.imu_ori.data();
-  for (int n = 0; n < body::kNumLandmarks; ++n)
-    for (int d = 0; d < 3; ++d) frame.kp2d[n][d] = kp[(t * body::kNumLandmarks + n) * 3 + d];
-  for (int i = 0; i < body::kNumImus; ++i) {
-    for (int d = 0; d < 3; ++d) frame.acc_camera[i][d] = acc[(t * body::kNumImus + i) * 3 + d];
-    for (int k = 0; k < 9; ++k) frame.camera_R_bone[i](k / 3, k % 3) = ori[(t * body::kNumImus + i) * 9 + k];
-  }
 }
 
 // Checks every frame with the estimator's own check, naming the file, array, frame and entry of the
@@ -104,8 +94,9 @@ std::array<int, kNumConfidenceRegimes> SequenceResult::regime_counts() const noe
   return counts;
 }
 
-void run_sequence(Estimator& estimator, const SensorRecording& recording, SequenceResult& out,
-                  const SequenceProgress& progress) {
+namespace detail {
+
+void check_recording_arrays(const SensorRecording& recording) {
   const int T = recording.frames;
   if (recording.imu_ori.size() != static_cast<std::size_t>(T) * 6 * 9 ||
       recording.imu_acc.size() != static_cast<std::size_t>(T) * 6 * 3 ||
@@ -118,9 +109,34 @@ void run_sequence(Estimator& estimator, const SensorRecording& recording, Sequen
   if (per_frame_gravity && recording.gravity_per_frame.size() != static_cast<std::size_t>(T))
     fail(ErrorKind::kShape, recording.source + ": gravity_per_frame: expected " + std::to_string(T) + " frames, got " +
                                 std::to_string(recording.gravity_per_frame.size()));
-  estimator.reset();
-  if (!per_frame_gravity && recording.gravity) estimator.set_gravity(*recording.gravity);
+}
 
+// Frame t of the recording's flat arrays (sizes checked by the caller).
+void load_frame(const SensorRecording& r, int t, SensorFrame& frame) noexcept {
+  const float* kp = r.kp2d.data();
+  const float* acc = r.imu_acc.data();
+  const float* ori = r.imu_ori.data();
+  for (int n = 0; n < body::kNumLandmarks; ++n)
+    for (int d = 0; d < 3; ++d) frame.kp2d[n][d] = kp[(t * body::kNumLandmarks + n) * 3 + d];
+  for (int i = 0; i < body::kNumImus; ++i) {
+    for (int d = 0; d < 3; ++d) frame.acc_camera[i][d] = acc[(t * body::kNumImus + i) * 3 + d];
+    for (int k = 0; k < 9; ++k) frame.camera_R_bone[i](k / 3, k % 3) = ori[(t * body::kNumImus + i) * 9 + k];
+  }
+}
+
+void start_sequence(Estimator& estimator, const SensorRecording& recording) noexcept {
+  estimator.reset();
+  if (recording.gravity_per_frame.empty() && recording.gravity) estimator.set_gravity(*recording.gravity);
+}
+
+void frame_setup(Estimator& estimator, const SensorRecording& recording, int t, FrameOptions& frame_options) noexcept {
+  if (!recording.gravity_per_frame.empty()) estimator.set_gravity(recording.gravity_per_frame[static_cast<std::size_t>(t)]);
+  frame_options.first_frame = t == 0 && recording.first_frame;
+  frame_options.first_tran = t == 0 ? recording.first_tran : std::nullopt;
+}
+
+void start_result(const SensorRecording& recording, SequenceResult& out) {
+  const int T = recording.frames;
   out.frames = T;
   out.fps = recording.fps;
   out.pose.assign(static_cast<std::size_t>(T) * body::kNumJoints, Mat3f::Identity());
@@ -128,25 +144,39 @@ void run_sequence(Estimator& estimator, const SensorRecording& recording, Sequen
   out.confidence.assign(static_cast<std::size_t>(T), 0.0f);
   out.contact.assign(static_cast<std::size_t>(T), {0.0f, 0.0f});
   out.regime.assign(static_cast<std::size_t>(T), ConfidenceRegime::kLow);
+}
 
+void store_frame(const Estimate& estimate, int t, SequenceResult& out) noexcept {
+  for (int j = 0; j < body::kNumJoints; ++j) out.pose[static_cast<std::size_t>(t) * body::kNumJoints + j] = estimate.local_rotations[j];
+  out.p_camera_root[t] = estimate.p_camera_root;
+  out.confidence[t] = static_cast<float>(estimate.confidence);
+  out.contact[t] = estimate.contact;
+  out.regime[t] = estimate.branches.high   ? ConfidenceRegime::kHigh
+                  : estimate.branches.lerp ? ConfidenceRegime::kLerp
+                                           : ConfidenceRegime::kLow;
+}
+
+std::string frame_error(const SensorRecording& recording, int t, const Status& status) {
+  return recording.source + ": frame " + std::to_string(t) + ": " + std::string(status.message());
+}
+
+}  // namespace detail
+
+void run_sequence(Estimator& estimator, const SensorRecording& recording, SequenceResult& out,
+                  const SequenceProgress& progress) {
+  detail::check_recording_arrays(recording);
+  detail::start_sequence(estimator, recording);
+  detail::start_result(recording, out);
+  const int T = recording.frames;
   SensorFrame frame;
   FrameOptions frame_options;
   Estimate estimate;
   for (int t = 0; t < T; ++t) {
     load_frame(recording, t, frame);
-    if (per_frame_gravity) estimator.set_gravity(recording.gravity_per_frame[static_cast<std::size_t>(t)]);
-    frame_options.first_frame = t == 0 && recording.first_frame;
-    frame_options.first_tran = t == 0 ? recording.first_tran : std::nullopt;
+    detail::frame_setup(estimator, recording, t, frame_options);
     const Status status = estimator.step(frame, frame_options, estimate);
-    if (!status.ok())
-      fail(status.kind(), recording.source + ": frame " + std::to_string(t) + ": " + std::string(status.message()));
-    for (int j = 0; j < body::kNumJoints; ++j) out.pose[static_cast<std::size_t>(t) * body::kNumJoints + j] = estimate.local_rotations[j];
-    out.p_camera_root[t] = estimate.p_camera_root;
-    out.confidence[t] = static_cast<float>(estimate.confidence);
-    out.contact[t] = estimate.contact;
-    out.regime[t] = estimate.branches.high   ? ConfidenceRegime::kHigh
-                    : estimate.branches.lerp ? ConfidenceRegime::kLerp
-                                             : ConfidenceRegime::kLow;
+    if (!status.ok()) fail(status.kind(), detail::frame_error(recording, t, status));
+    detail::store_frame(estimate, t, out);
     if (progress.report && progress.every_frames > 0 && (t + 1) % progress.every_frames == 0) progress.report(t + 1, T);
   }
 }

@@ -97,6 +97,11 @@ struct Estimate {
   std::array<int, kNumNets> net_steps{};         // steps of each network this frame, by Net index [ncalls]
 };
 
+namespace detail {
+struct EstimatorState;  // src/fusion/estimator_state.h
+}
+class EstimatorBatch;
+
 class Estimator {
  public:
   // `weights` and `body` must outlive the estimator. Throws robustcap::Error(kUsage) when the
@@ -131,12 +136,12 @@ class Estimator {
   bool feedback_armed() const noexcept;
 
  private:
-  struct State;
+  friend class EstimatorBatch;  // steps many estimators' frames in lockstep (estimator_batch.h)
   const MethodWeights* weights_;
   const body::BodyModel* body_;
   EstimatorOptions options_;
   Vec3f camera_gravity_;
-  std::unique_ptr<State> state_;
+  std::unique_ptr<detail::EstimatorState> state_;
 };
 
 }  // namespace robustcap::fusion
