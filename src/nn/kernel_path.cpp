@@ -22,7 +22,12 @@ std::atomic<KernelPath>& active() noexcept {
   return path;
 }
 
+constexpr KernelPath kAllPaths[] = {KernelPath::kPortable, KernelPath::kAvx2, KernelPath::kAvxVnni, KernelPath::kAvx512,
+                                    KernelPath::kAvx512Vnni};
+
 }  // namespace
+
+std::span<const KernelPath> all_kernel_paths() noexcept { return kAllPaths; }
 
 std::string_view to_string(KernelPath path) noexcept {
   switch (path) {
@@ -32,12 +37,16 @@ std::string_view to_string(KernelPath path) noexcept {
       return "avx2";
     case KernelPath::kAvx512:
       return "avx512";
+    case KernelPath::kAvxVnni:
+      return "avxvnni";
+    case KernelPath::kAvx512Vnni:
+      return "avx512vnni";
   }
   return "unknown";
 }
 
 std::optional<KernelPath> parse_kernel_path(std::string_view text) noexcept {
-  for (auto path : {KernelPath::kPortable, KernelPath::kAvx2, KernelPath::kAvx512}) {
+  for (auto path : kAllPaths) {
     if (text == to_string(path)) return path;
   }
   return std::nullopt;
@@ -53,6 +62,11 @@ bool kernel_path_supported(KernelPath path) noexcept {
       return __builtin_cpu_supports("avx2");
     case KernelPath::kAvx512:
       return __builtin_cpu_supports("avx512f");
+    case KernelPath::kAvxVnni:
+      return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("avxvnni");
+    case KernelPath::kAvx512Vnni:
+      return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+             __builtin_cpu_supports("avx512vnni") && __builtin_cpu_supports("avx2");
 #endif
     default:
       return false;
@@ -60,7 +74,9 @@ bool kernel_path_supported(KernelPath path) noexcept {
 }
 
 KernelPath best_kernel_path() noexcept {
+  if (kernel_path_supported(KernelPath::kAvx512Vnni)) return KernelPath::kAvx512Vnni;
   if (kernel_path_supported(KernelPath::kAvx512)) return KernelPath::kAvx512;
+  if (kernel_path_supported(KernelPath::kAvxVnni)) return KernelPath::kAvxVnni;
   if (kernel_path_supported(KernelPath::kAvx2)) return KernelPath::kAvx2;
   return KernelPath::kPortable;
 }
@@ -72,7 +88,7 @@ KernelPath kernel_path_for_setting(std::string_view setting, bool warn) noexcept
   if (wanted && kernel_path_supported(*wanted)) return *wanted;
   if (warn) {
     std::fprintf(stderr, "robustcap: ROBUSTCAP_KERNEL=%.*s: expected %s; using %s\n", static_cast<int>(setting.size()),
-                 setting.data(), wanted ? "a path this CPU supports" : "portable, avx2, avx512 or auto",
+                 setting.data(), wanted ? "a path this CPU supports" : "portable, avx2, avxvnni, avx512, avx512vnni or auto",
                  to_string(best).data());
   }
   return best;

@@ -12,6 +12,7 @@
 #endif
 
 #include "nn/activations.h"
+#include "nn/matvec.h"
 
 namespace robustcap::nn::detail {
 
@@ -45,7 +46,7 @@ __attribute__((target("avx512f"))) void gates_avx512(const float* z, int h, floa
 }  // namespace
 
 void lstm_gates(KernelPath path, const float* z, int h, float* c, float* h_out) noexcept {
-  switch (path) {
+  switch (float_kernel_path(path)) {
 #ifdef ROBUSTCAP_HAVE_X86_PATHS
     case KernelPath::kAvx512:
       gates_avx512(z, h, c, h_out);

@@ -1,6 +1,8 @@
-// The matrix-vector kernels. One body, compiled three times: plain C++ (portable), and with the
-// GCC/Clang vector extension inside functions built for AVX2 and AVX-512F, picked at run time, so
-// the library itself needs no -march flag.
+// The fp32 and bf16 matrix-vector kernels. One body, compiled three times: plain C++ (portable),
+// and with the GCC/Clang vector extension inside functions built for AVX2 and AVX-512F, picked at
+// run time, so the library itself needs no -march flag. The bf16 kernels are the same bodies with
+// a weight load that widens bf16 to fp32 (exact), so they give the fp32 kernels' bits on the
+// bf16-rounded weights. (The int8 kernels are in matvec_int8.cpp.)
 #include "nn/matvec.h"
 
 #include <algorithm>
@@ -33,19 +35,27 @@ namespace {
 #endif
 constexpr int kPrefetchFloats = ROBUSTCAP_NN_PREFETCH_FLOATS;
 constexpr std::uintptr_t kPageBytes = 4096;
-constexpr std::uintptr_t kChunkBytes = kBlockRows * kLanes * sizeof(float);
-static_assert(kPageBytes % kChunkBytes == 0);
+static_assert(kPageBytes % (kBlockRows * kLanes * sizeof(float)) == 0);
 
-// Called once per chunk at its start `p`; prefetches for the chunk that begins a page.
-inline void prefetch_chunk(const float* p) noexcept {
+// Called once per chunk at its start `p` (T: float or bf16 weights); prefetches for the chunk that
+// begins a page, the same number of bytes ahead for either.
+template <class T>
+inline void prefetch_chunk(const T* p) noexcept {
 #if defined(__GNUC__)
+  constexpr std::uintptr_t kChunkBytes = kBlockRows * kLanes * sizeof(T);
   if constexpr (kPrefetchFloats > 0) {
-    if ((reinterpret_cast<std::uintptr_t>(p) & (kPageBytes - 1)) < kChunkBytes) __builtin_prefetch(p + kPrefetchFloats, 0, 3);
+    if ((reinterpret_cast<std::uintptr_t>(p) & (kPageBytes - 1)) < kChunkBytes) {
+      __builtin_prefetch(reinterpret_cast<const char*>(p) + kPrefetchFloats * sizeof(float), 0, 3);
+    }
   }
 #else
   (void)p;
 #endif
 }
+
+// A weight as fp32: itself, or a bf16 widened (exact).
+inline float widen(float w) noexcept { return w; }
+inline float widen(std::uint16_t w) noexcept { return bf16_to_float(w); }
 
 // The lane reduction shared by all paths: lanes[j] += lanes[j + w] for w = 8, 4, 2, 1.
 inline float reduce_lanes(float* lanes) noexcept {
@@ -55,16 +65,17 @@ inline float reduce_lanes(float* lanes) noexcept {
   return lanes[0];
 }
 
-void matvec_portable(const PackedMatrix& w, const float* x, const float* bias, float* y) noexcept {
+template <class Matrix>
+void matvec_portable(const Matrix& w, const float* x, const float* bias, float* y) noexcept {
   const int chunks = w.chunks();
-  const float* p = w.data();
+  const auto* p = w.data();
   for (int block = 0; block < w.row_blocks(); ++block) {
     float acc[kBlockRows][kLanes] = {};
     for (int k = 0; k < chunks; ++k) {
       const float* xk = x + k * kLanes;
       prefetch_chunk(p);
       for (int r = 0; r < kBlockRows; ++r) {
-        for (int j = 0; j < kLanes; ++j) acc[r][j] += p[r * kLanes + j] * xk[j];
+        for (int j = 0; j < kLanes; ++j) acc[r][j] += widen(p[r * kLanes + j]) * xk[j];
       }
       p += kBlockRows * kLanes;
     }
@@ -74,7 +85,8 @@ void matvec_portable(const PackedMatrix& w, const float* x, const float* bias, f
   }
 }
 
-void matvec_batch_portable(const PackedMatrix& w, const float* const* xs, int count, const float* bias,
+template <class Matrix>
+void matvec_batch_portable(const Matrix& w, const float* const* xs, int count, const float* bias,
                            float* const* ys) noexcept {
   const int chunks = w.chunks();
   const std::size_t block_floats = static_cast<std::size_t>(chunks) * kBlockRows * kLanes;
@@ -82,13 +94,13 @@ void matvec_batch_portable(const PackedMatrix& w, const float* const* xs, int co
     const int row0 = block * kBlockRows;
     const int n = std::min(kBlockRows, w.rows() - row0);
     for (int v = 0; v < count; ++v) {
-      const float* p = w.data() + block * block_floats;
+      const auto* p = w.data() + block * block_floats;
       float acc[kBlockRows][kLanes] = {};
       for (int k = 0; k < chunks; ++k) {
         const float* xk = xs[v] + k * kLanes;
         if (v == 0) prefetch_chunk(p);
         for (int r = 0; r < kBlockRows; ++r) {
-          for (int j = 0; j < kLanes; ++j) acc[r][j] += p[r * kLanes + j] * xk[j];
+          for (int j = 0; j < kLanes; ++j) acc[r][j] += widen(p[r * kLanes + j]) * xk[j];
         }
         p += kBlockRows * kLanes;
       }
@@ -106,6 +118,10 @@ void matvec_batch_portable(const PackedMatrix& w, const float* const* xs, int co
 // the same bits as the portable path.
 typedef float V16 __attribute__((vector_size(64)));
 typedef float V8 __attribute__((vector_size(32)));
+typedef std::uint16_t U16x16 __attribute__((vector_size(32)));
+typedef std::uint16_t U16x8 __attribute__((vector_size(16)));
+typedef std::uint32_t U32x16 __attribute__((vector_size(64)));
+typedef std::uint32_t U32x8 __attribute__((vector_size(32)));
 
 struct Zmm16 {
   V16 v;
@@ -114,6 +130,11 @@ struct Zmm16 {
     Zmm16 r;
     std::memcpy(&r.v, p, sizeof(r.v));
     return r;
+  }
+  __attribute__((always_inline)) static Zmm16 load(const std::uint16_t* p) noexcept {  // bf16, widened
+    U16x16 h;
+    std::memcpy(&h, p, sizeof(h));
+    return {reinterpret_cast<V16>(__builtin_convertvector(h, U32x16) << 16)};
   }
   __attribute__((always_inline)) void add_product(const Zmm16& w, const Zmm16& x) noexcept { v += w.v * x.v; }
 };
@@ -126,6 +147,13 @@ struct Ymm16 {
     std::memcpy(&r.lo, p, sizeof(r.lo));
     std::memcpy(&r.hi, p + 8, sizeof(r.hi));
     return r;
+  }
+  __attribute__((always_inline)) static Ymm16 load(const std::uint16_t* p) noexcept {  // bf16, widened
+    U16x8 lo, hi;
+    std::memcpy(&lo, p, sizeof(lo));
+    std::memcpy(&hi, p + 8, sizeof(hi));
+    return {reinterpret_cast<V8>(__builtin_convertvector(lo, U32x8) << 16),
+            reinterpret_cast<V8>(__builtin_convertvector(hi, U32x8) << 16)};
   }
   __attribute__((always_inline)) void add_product(const Ymm16& w, const Ymm16& x) noexcept {
     lo += w.lo * x.lo;
@@ -203,10 +231,10 @@ __attribute__((always_inline)) inline void store_block(const Vec* acc, const flo
 // The accumulators of one row block for kGroup input vectors: acc[g][r] holds the 16 lane sums of
 // row r times xs[g] (kGroup * kBlockRows accumulators must fit the register file: 2 for AVX-512's
 // 32 zmm, 1 for AVX2's 16 ymm pairs).
-template <class Vec, int kGroup>
-__attribute__((always_inline)) inline void block_products(const float* block_data, int chunks, const float* const* xs,
+template <class Vec, int kGroup, class T>
+__attribute__((always_inline)) inline void block_products(const T* block_data, int chunks, const float* const* xs,
                                                           Vec (&acc)[kGroup][kBlockRows]) noexcept {
-  const float* p = block_data;
+  const T* p = block_data;
   for (int g = 0; g < kGroup; ++g) {
     for (int r = 0; r < kBlockRows; ++r) acc[g][r] = Vec::zero();
   }
@@ -223,8 +251,8 @@ __attribute__((always_inline)) inline void block_products(const float* block_dat
 }
 
 // Inlined into each target-specific caller.
-template <class Vec>
-__attribute__((always_inline)) inline void matvec_vector_body(const PackedMatrix& w, const float* x,
+template <class Vec, class Matrix>
+__attribute__((always_inline)) inline void matvec_vector_body(const Matrix& w, const float* x,
                                                               const float* bias, float* y) noexcept {
   const int chunks = w.chunks();
   const std::size_t block_floats = static_cast<std::size_t>(chunks) * kBlockRows * kLanes;
@@ -237,13 +265,13 @@ __attribute__((always_inline)) inline void matvec_vector_body(const PackedMatrix
 }
 
 // Batch body: per row block, vectors in groups of kGroup share each weight load.
-template <class Vec, int kGroup>
-__attribute__((always_inline)) inline void matvec_batch_body(const PackedMatrix& w, const float* const* xs, int count,
+template <class Vec, int kGroup, class Matrix>
+__attribute__((always_inline)) inline void matvec_batch_body(const Matrix& w, const float* const* xs, int count,
                                                              const float* bias, float* const* ys) noexcept {
   const int chunks = w.chunks();
   const std::size_t block_floats = static_cast<std::size_t>(chunks) * kBlockRows * kLanes;
   for (int block = 0; block < w.row_blocks(); ++block) {
-    const float* block_data = w.data() + block * block_floats;
+    const auto* block_data = w.data() + block * block_floats;
     const int row0 = block * kBlockRows;
     const int n = std::min(kBlockRows, w.rows() - row0);
     int v = 0;
@@ -260,31 +288,37 @@ __attribute__((always_inline)) inline void matvec_batch_body(const PackedMatrix&
   }
 }
 
-__attribute__((target("avx2"))) void matvec_batch_avx2(const PackedMatrix& w, const float* const* xs, int count,
-                                                       const float* bias, float* const* ys) noexcept {
-  matvec_batch_body<Ymm16, 1>(w, xs, count, bias, ys);
-}
+#define ROBUSTCAP_DEFINE_X86_KERNELS(Matrix)                                                                    \
+  __attribute__((target("avx2"))) void matvec_batch_avx2(const Matrix& w, const float* const* xs, int count,       \
+                                                         const float* bias, float* const* ys) noexcept {          \
+    matvec_batch_body<Ymm16, 1>(w, xs, count, bias, ys);                                                          \
+  }                                                                                                               \
+  __attribute__((target("avx512f"))) void matvec_batch_avx512(const Matrix& w, const float* const* xs, int count, \
+                                                              const float* bias, float* const* ys) noexcept {     \
+    matvec_batch_body<Zmm16, 2>(w, xs, count, bias, ys);                                                          \
+  }                                                                                                               \
+  __attribute__((target("avx2"))) void matvec_avx2(const Matrix& w, const float* x, const float* bias,             \
+                                                   float* y) noexcept {                                           \
+    matvec_vector_body<Ymm16>(w, x, bias, y);                                                                     \
+  }                                                                                                               \
+  __attribute__((target("avx512f"))) void matvec_avx512(const Matrix& w, const float* x, const float* bias,        \
+                                                        float* y) noexcept {                                      \
+    matvec_vector_body<Zmm16>(w, x, bias, y);                                                                     \
+  }
 
-__attribute__((target("avx512f"))) void matvec_batch_avx512(const PackedMatrix& w, const float* const* xs, int count,
-                                                            const float* bias, float* const* ys) noexcept {
-  matvec_batch_body<Zmm16, 2>(w, xs, count, bias, ys);
-}
-
-__attribute__((target("avx2"))) void matvec_avx2(const PackedMatrix& w, const float* x, const float* bias,
-                                                 float* y) noexcept {
-  matvec_vector_body<Ymm16>(w, x, bias, y);
-}
-
-__attribute__((target("avx512f"))) void matvec_avx512(const PackedMatrix& w, const float* x,
-                                                      const float* bias, float* y) noexcept {
-  matvec_vector_body<Zmm16>(w, x, bias, y);
-}
+// One overload set per weight type (target attributes and templates do not mix well in GCC).
+ROBUSTCAP_DEFINE_X86_KERNELS(PackedMatrix)
+ROBUSTCAP_DEFINE_X86_KERNELS(PackedBf16Matrix)
+#undef ROBUSTCAP_DEFINE_X86_KERNELS
 #endif
 
 }  // namespace
 
-void matvec(KernelPath path, const PackedMatrix& w, const float* x, const float* bias, float* y) noexcept {
-  switch (path) {
+namespace {
+
+template <class Matrix>
+void matvec_dispatch(KernelPath path, const Matrix& w, const float* x, const float* bias, float* y) noexcept {
+  switch (float_kernel_path(path)) {
 #ifdef ROBUSTCAP_HAVE_X86_PATHS
     case KernelPath::kAvx512:
       matvec_avx512(w, x, bias, y);
@@ -299,9 +333,10 @@ void matvec(KernelPath path, const PackedMatrix& w, const float* x, const float*
   }
 }
 
-void matvec_batch(KernelPath path, const PackedMatrix& w, const float* const* xs, int count, const float* bias,
-                  float* const* ys) noexcept {
-  switch (path) {
+template <class Matrix>
+void matvec_batch_dispatch(KernelPath path, const Matrix& w, const float* const* xs, int count, const float* bias,
+                           float* const* ys) noexcept {
+  switch (float_kernel_path(path)) {
 #ifdef ROBUSTCAP_HAVE_X86_PATHS
     case KernelPath::kAvx512:
       matvec_batch_avx512(w, xs, count, bias, ys);
@@ -316,12 +351,41 @@ void matvec_batch(KernelPath path, const PackedMatrix& w, const float* const* xs
   }
 }
 
+}  // namespace
+
+void matvec(KernelPath path, const PackedMatrix& w, const float* x, const float* bias, float* y) noexcept {
+  matvec_dispatch(path, w, x, bias, y);
+}
+
+void matvec_batch(KernelPath path, const PackedMatrix& w, const float* const* xs, int count, const float* bias,
+                  float* const* ys) noexcept {
+  matvec_batch_dispatch(path, w, xs, count, bias, ys);
+}
+
 void matvec_batch(const PackedMatrix& w, const float* const* xs, int count, const float* bias,
                   float* const* ys) noexcept {
   matvec_batch(active_kernel_path(), w, xs, count, bias, ys);
 }
 
 void matvec(const PackedMatrix& w, const float* x, const float* bias, float* y) noexcept {
+  matvec(active_kernel_path(), w, x, bias, y);
+}
+
+void matvec(KernelPath path, const PackedBf16Matrix& w, const float* x, const float* bias, float* y) noexcept {
+  matvec_dispatch(path, w, x, bias, y);
+}
+
+void matvec_batch(KernelPath path, const PackedBf16Matrix& w, const float* const* xs, int count, const float* bias,
+                  float* const* ys) noexcept {
+  matvec_batch_dispatch(path, w, xs, count, bias, ys);
+}
+
+void matvec_batch(const PackedBf16Matrix& w, const float* const* xs, int count, const float* bias,
+                  float* const* ys) noexcept {
+  matvec_batch(active_kernel_path(), w, xs, count, bias, ys);
+}
+
+void matvec(const PackedBf16Matrix& w, const float* x, const float* bias, float* y) noexcept {
   matvec(active_kernel_path(), w, x, bias, y);
 }
 

@@ -1,9 +1,25 @@
 #pragma once
-// y = W x + b on a PackedMatrix, through the kernel path chosen in kernel_path.h.
+// y = W x + b on a PackedMatrix (fp32), PackedBf16Matrix or PackedInt8Matrix, through the kernel
+// path chosen in kernel_path.h.
+#include <cstdint>
+
 #include "nn/packed_matrix.h"
+#include "nn/quantized_matrix.h"
 #include "robustcap/nn/kernel_path.h"
 
 namespace robustcap::nn::detail {
+
+// The path whose fp32 (and bf16) kernels `path` runs: the VNNI paths add int8 kernels only.
+constexpr KernelPath float_kernel_path(KernelPath path) noexcept {
+  switch (path) {
+    case KernelPath::kAvxVnni:
+      return KernelPath::kAvx2;
+    case KernelPath::kAvx512Vnni:
+      return KernelPath::kAvx512;
+    default:
+      return path;
+  }
+}
 
 // Writes y[r] = sum_c W[r,c] x[c] + bias[r] for r < w.rows(). x must hold w.padded_cols() finite
 // floats (zeros in the padding columns); y and bias hold w.rows(). Allocation-free, no throw.
@@ -21,5 +37,35 @@ void matvec_batch(const PackedMatrix& w, const float* const* xs, int count, cons
                   float* const* ys) noexcept;
 void matvec_batch(KernelPath path, const PackedMatrix& w, const float* const* xs, int count, const float* bias,
                   float* const* ys) noexcept;
+
+// bf16 weights: each weight widened to fp32 (exact) and then the fp32 kernel's arithmetic in its
+// order, so the same bits as matvec() on a PackedMatrix holding the bf16-rounded weights, on every
+// path. (AVX512-BF16's vdpbf16ps is not used: it rounds x to bf16 too and pairs products before
+// adding, which would make that path differ from the others; the step is memory-bound, so the
+// widening costs no time.)
+void matvec(const PackedBf16Matrix& w, const float* x, const float* bias, float* y) noexcept;
+void matvec(KernelPath path, const PackedBf16Matrix& w, const float* x, const float* bias, float* y) noexcept;
+void matvec_batch(const PackedBf16Matrix& w, const float* const* xs, int count, const float* bias,
+                  float* const* ys) noexcept;
+void matvec_batch(KernelPath path, const PackedBf16Matrix& w, const float* const* xs, int count, const float* bias,
+                  float* const* ys) noexcept;
+
+// int8 weights. Each column group g of x (w.group(g): x[column, column + cols)) is quantised into
+// xq: s_x = max|x| / 127, q = round_half_even(x * (127 / max|x|)) (a zero group: s_x = 0, q = 0); then
+//   y[r] = float(dot_0) * (s_w[r,0] * s_x[0]) + float(dot_1) * (s_w[r,1] * s_x[1]) + bias[r]
+// with dot_g the exact int32 dot product of the group's int8 weights and inputs, in that order, so
+// every path gives the same bits. x must hold finite floats; xq is scratch of w.padded_cols()
+// bytes (any alignment). Allocation-free, no throw.
+void matvec(const PackedInt8Matrix& w, const float* x, const float* bias, std::int8_t* xq, float* y) noexcept;
+void matvec(KernelPath path, const PackedInt8Matrix& w, const float* x, const float* bias, std::int8_t* xq,
+            float* y) noexcept;
+// One pass over W for `count` vectors, each with its own scratch xqs[k]; y_k has the bits of matvec().
+void matvec_batch(const PackedInt8Matrix& w, const float* const* xs, int count, const float* bias,
+                  std::int8_t* const* xqs, float* const* ys) noexcept;
+void matvec_batch(KernelPath path, const PackedInt8Matrix& w, const float* const* xs, int count, const float* bias,
+                  std::int8_t* const* xqs, float* const* ys) noexcept;
+
+// The quantisation above of n floats into q[0, padded_n) (zeros past n); returns s_x.
+float quantise_symmetric(const float* x, int n, std::int8_t* q, int padded_n) noexcept;
 
 }  // namespace robustcap::nn::detail

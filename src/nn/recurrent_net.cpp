@@ -19,6 +19,8 @@ namespace robustcap::nn {
 using detail::kLanes;
 using detail::LinearLayer;
 using detail::LstmLayer;
+using detail::PackedBf16Matrix;
+using detail::PackedInt8Matrix;
 using detail::PackedMatrix;
 using detail::round_up;
 
@@ -143,8 +145,31 @@ LinearLayer make_linear(const io::Tensor& weight, const io::Tensor& bias) {
   return layer;
 }
 
-std::int64_t linear_bytes(const LinearLayer& layer) {
-  return layer.weight.bytes() + static_cast<std::int64_t>(layer.bias.size() * sizeof(float));
+std::int64_t bias_bytes(const std::vector<float>& bias) { return static_cast<std::int64_t>(bias.size() * sizeof(float)); }
+
+// The bytes one product streams: the weights of the net's precision and the bias.
+std::int64_t product_bytes(Precision precision, const PackedMatrix& f32, const PackedBf16Matrix& bf16,
+                           const PackedInt8Matrix& int8, const std::vector<float>& bias) {
+  switch (precision) {
+    case Precision::kBf16:
+      return bf16.bytes() + bias_bytes(bias);
+    case Precision::kInt8:
+      return int8.bytes() + bias_bytes(bias);
+    case Precision::kFp32:
+      break;
+  }
+  return f32.bytes() + bias_bytes(bias);
+}
+
+std::int64_t step_bytes_of(const RecurrentNet::Impl& m) {
+  auto linear = [&m](const LinearLayer& l) {
+    return product_bytes(m.precision, l.weight, l.weight_bf16, l.weight_int8, l.bias);
+  };
+  std::int64_t bytes = linear(m.linear1) + linear(m.linear2);
+  for (const auto& layer : m.lstm) {
+    bytes += product_bytes(m.precision, layer.fused, layer.fused_bf16, layer.fused_int8, layer.bias);
+  }
+  return bytes;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -157,6 +182,58 @@ inline void relu_in_place(float* v, int n) noexcept {
 [[noreturn]] void precondition_failed(const char* what) noexcept {
   std::fprintf(stderr, "robustcap::nn: precondition violated: %s\n", what);
   std::abort();
+}
+
+// y = W x + b with the weights of the net's precision; xq is the state's int8 scratch (int8 only).
+void product(Precision precision, const PackedMatrix& f32, const PackedBf16Matrix& bf16, const PackedInt8Matrix& int8,
+             const float* x, const float* bias, std::int8_t* xq, float* y) noexcept {
+  switch (precision) {
+    case Precision::kFp32:
+      detail::matvec(f32, x, bias, y);
+      return;
+    case Precision::kBf16:
+      detail::matvec(bf16, x, bias, y);
+      return;
+    case Precision::kInt8:
+      detail::matvec(int8, x, bias, xq, y);
+      return;
+  }
+}
+
+void product_batch(Precision precision, const PackedMatrix& f32, const PackedBf16Matrix& bf16,
+                   const PackedInt8Matrix& int8, const float* const* xs, int count, const float* bias,
+                   std::int8_t* const* xqs, float* const* ys) noexcept {
+  switch (precision) {
+    case Precision::kFp32:
+      detail::matvec_batch(f32, xs, count, bias, ys);
+      return;
+    case Precision::kBf16:
+      detail::matvec_batch(bf16, xs, count, bias, ys);
+      return;
+    case Precision::kInt8:
+      detail::matvec_batch(int8, xs, count, bias, xqs, ys);
+      return;
+  }
+}
+
+void linear(const RecurrentNet::Impl& m, const LinearLayer& l, const float* x, std::int8_t* xq, float* y) noexcept {
+  product(m.precision, l.weight, l.weight_bf16, l.weight_int8, x, l.bias.data(), xq, y);
+}
+void lstm_product(const RecurrentNet::Impl& m, const LstmLayer& l, const float* xh, std::int8_t* xq, float* z) noexcept {
+  product(m.precision, l.fused, l.fused_bf16, l.fused_int8, xh, l.bias.data(), xq, z);
+}
+void linear_batch(const RecurrentNet::Impl& m, const LinearLayer& l, const float* const* xs, int count,
+                  std::int8_t* const* xqs, float* const* ys) noexcept {
+  product_batch(m.precision, l.weight, l.weight_bf16, l.weight_int8, xs, count, l.bias.data(), xqs, ys);
+}
+void lstm_product_batch(const RecurrentNet::Impl& m, const LstmLayer& l, const float* const* xs, int count,
+                        std::int8_t* const* xqs, float* const* ys) noexcept {
+  product_batch(m.precision, l.fused, l.fused_bf16, l.fused_int8, xs, count, l.bias.data(), xqs, ys);
+}
+
+// The state's int8 scratch (only int8 nets use it; char-typed access to float storage is allowed).
+std::int8_t* quantised_scratch(const RecurrentNet::Impl& m, RecurrentState& state) noexcept {
+  return reinterpret_cast<std::int8_t*>(state.buffer() + m.layout.quantised);
 }
 
 }  // namespace
@@ -238,10 +315,7 @@ RecurrentNet RecurrentNet::from_tensors(const io::TensorMap& tensors, std::strin
   for (const auto& [w, b] : init_tensors) impl->init_net.push_back(make_linear(*w, *b));
 
   impl->parameter_count = check.parameters();
-  impl->step_bytes = linear_bytes(impl->linear1) + linear_bytes(impl->linear2);
-  for (const auto& layer : impl->lstm) {
-    impl->step_bytes += layer.fused.bytes() + static_cast<std::int64_t>(layer.bias.size() * sizeof(float));
-  }
+  impl->step_bytes = step_bytes_of(*impl);
 
   // The per-stream buffer layout.
   auto& layout = impl->layout;
@@ -273,6 +347,73 @@ bool RecurrentNet::has_init_net() const noexcept { return !impl_->init_net.empty
 int RecurrentNet::init_input_size() const noexcept { return impl_->init_net.empty() ? 0 : impl_->init_net.front().in; }
 std::int64_t RecurrentNet::parameter_count() const noexcept { return impl_->parameter_count; }
 std::int64_t RecurrentNet::step_bytes() const noexcept { return impl_->step_bytes; }
+Precision RecurrentNet::precision() const noexcept { return impl_->precision; }
+
+RecurrentNet RecurrentNet::with_precision(Precision precision) const {
+  const Impl& m = *impl_;
+  if (precision == m.precision) return *this;
+  if (m.precision != Precision::kFp32) {
+    throw Error(ErrorKind::kUnsupported, "recurrent net: with_precision(" + std::string(to_string(precision)) +
+                                             ") on a " + std::string(to_string(m.precision)) +
+                                             " net: expected an fp32 net (convert the loaded weights, not a copy "
+                                             "already rounded)");
+  }
+  auto q = std::make_shared<Impl>();
+  q->precision = precision;
+  q->input_size = m.input_size;
+  q->hidden_size = m.hidden_size;
+  q->output_size = m.output_size;
+  q->parameter_count = m.parameter_count;
+  // Each product's weights in the new precision; the fp32 copy is left out (memory).
+  auto convert_linear = [precision](const LinearLayer& l) {
+    LinearLayer out;
+    out.in = l.in;
+    out.out = l.out;
+    out.bias = l.bias;
+    if (precision == Precision::kBf16) {
+      out.weight_bf16 = PackedBf16Matrix(l.weight);
+    } else {
+      const detail::Int8Group group{0, l.in, 0};
+      out.weight_int8 = PackedInt8Matrix(l.weight, std::span(&group, 1));
+    }
+    return out;
+  };
+  q->linear1 = convert_linear(m.linear1);
+  q->linear2 = convert_linear(m.linear2);
+  for (const auto& layer : m.lstm) {
+    LstmLayer out;
+    out.in = layer.in;
+    out.h_column = layer.h_column;
+    out.bias = layer.bias;
+    if (precision == Precision::kBf16) {
+      out.fused_bf16 = PackedBf16Matrix(layer.fused);
+    } else {
+      // x and h have different ranges: each part of a row gets its own scale.
+      const detail::Int8Group groups[] = {{0, layer.in, 0}, {layer.h_column, m.hidden_size, 0}};
+      out.fused_int8 = PackedInt8Matrix(layer.fused, groups);
+    }
+    q->lstm.push_back(std::move(out));
+  }
+  for (const auto& layer : m.init_net) {
+    LinearLayer copy;
+    copy.weight = layer.weight;
+    copy.bias = layer.bias;
+    copy.in = layer.in;
+    copy.out = layer.out;
+    q->init_net.push_back(std::move(copy));
+  }
+  q->step_bytes = step_bytes_of(*q);
+  q->layout = m.layout;
+  if (precision == Precision::kInt8) {
+    int widest = q->linear1.weight_int8.padded_cols();
+    widest = std::max(widest, q->linear2.weight_int8.padded_cols());
+    for (const auto& layer : q->lstm) widest = std::max(widest, layer.fused_int8.padded_cols());
+    q->layout.quantised = q->layout.total;
+    q->layout.total += static_cast<std::size_t>(round_up(widest, kLanes * static_cast<int>(sizeof(float))) /
+                                                static_cast<int>(sizeof(float)));
+  }
+  return RecurrentNet(std::move(q));
+}
 
 RecurrentState::RecurrentState(const RecurrentNet& net) : net_(net.impl_), buffer_(net_->layout.total, 0.0f) {}
 
@@ -301,24 +442,25 @@ void step(const RecurrentNet& net, RecurrentState& state, std::span<const float>
   const auto& layout = m.layout;
   const int h = m.hidden_size;
 
+  std::int8_t* xq = quantised_scratch(m, state);
   float* input = buffer + layout.input;
   std::copy(in.begin(), in.end(), input);
   // linear1 + ReLU straight into layer 0's x slot.
   float* x0 = buffer + layout.xh[0];
-  detail::matvec(m.linear1.weight, input, m.linear1.bias.data(), x0);
+  linear(m, m.linear1, input, xq, x0);
   relu_in_place(x0, h);
 
   float* z = buffer + layout.gates;
   for (std::size_t l = 0; l < m.lstm.size(); ++l) {
     const LstmLayer& layer = m.lstm[l];
     float* xh = buffer + layout.xh[l];
-    detail::matvec(layer.fused, xh, layer.bias.data(), z);
+    lstm_product(m, layer, xh, xq, z);
     float* h_l = xh + layer.h_column;
     detail::lstm_gates(z, h, buffer + layout.c[l], h_l);
     if (l + 1 < m.lstm.size()) std::copy(h_l, h_l + h, buffer + layout.xh[l + 1]);
   }
   const LstmLayer& top = m.lstm.back();
-  detail::matvec(m.linear2.weight, buffer + layout.xh.back() + top.h_column, m.linear2.bias.data(), out.data());
+  linear(m, m.linear2, buffer + layout.xh.back() + top.h_column, xq, out.data());
 }
 
 void step_batch(const RecurrentNet& net, std::span<RecurrentState* const> states, std::span<const float> in,
@@ -340,9 +482,11 @@ void step_batch(const RecurrentNet& net, std::span<RecurrentState* const> states
   // Pointer tables on the stack: no allocation per step.
   const float* xs[kMaxStepBatch];
   float* ys[kMaxStepBatch];
+  std::int8_t* xqs[kMaxStepBatch];
   for (std::size_t first = 0; first < count; first += kMaxStepBatch) {
     const int n = static_cast<int>(std::min<std::size_t>(kMaxStepBatch, count - first));
     auto buffer = [&](int k) { return states[first + k]->buffer(); };
+    for (int k = 0; k < n; ++k) xqs[k] = quantised_scratch(m, *states[first + k]);
 
     for (int k = 0; k < n; ++k) {
       const float* src = in.data() + (first + k) * m.input_size;
@@ -350,7 +494,7 @@ void step_batch(const RecurrentNet& net, std::span<RecurrentState* const> states
       xs[k] = buffer(k) + layout.input;
       ys[k] = buffer(k) + layout.xh[0];
     }
-    detail::matvec_batch(m.linear1.weight, xs, n, m.linear1.bias.data(), ys);
+    linear_batch(m, m.linear1, xs, n, xqs, ys);
     for (int k = 0; k < n; ++k) relu_in_place(ys[k], h);
 
     for (std::size_t l = 0; l < m.lstm.size(); ++l) {
@@ -359,7 +503,7 @@ void step_batch(const RecurrentNet& net, std::span<RecurrentState* const> states
         xs[k] = buffer(k) + layout.xh[l];
         ys[k] = buffer(k) + layout.gates;
       }
-      detail::matvec_batch(layer.fused, xs, n, layer.bias.data(), ys);
+      lstm_product_batch(m, layer, xs, n, xqs, ys);
       for (int k = 0; k < n; ++k) {
         float* h_l = buffer(k) + layout.xh[l] + layer.h_column;
         detail::lstm_gates(ys[k], h, buffer(k) + layout.c[l], h_l);
@@ -371,7 +515,7 @@ void step_batch(const RecurrentNet& net, std::span<RecurrentState* const> states
       xs[k] = buffer(k) + layout.xh.back() + top.h_column;
       ys[k] = out.data() + (first + k) * m.output_size;
     }
-    detail::matvec_batch(m.linear2.weight, xs, n, m.linear2.bias.data(), ys);
+    linear_batch(m, m.linear2, xs, n, xqs, ys);
   }
 }
 

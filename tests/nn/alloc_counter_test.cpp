@@ -2,10 +2,12 @@
 // executable (the one place that includes the replacement).
 #include <gtest/gtest.h>
 
+#include <string>
 #include <vector>
 
 #include "robustcap/nn/block_shape.h"
 #include "robustcap/nn/kernel_path.h"
+#include "robustcap/nn/precision.h"
 #include "robustcap/nn/recurrent_net.h"
 #include "support/alloc_counter.h"
 #include "support/alloc_counter_replacement.h"
@@ -27,9 +29,12 @@ TEST(AllocCounter, CountsAllocationsOfThisThread) {
   EXPECT_EQ(counter.deallocations(), 1);
 }
 
-TEST(AllocCounter, StepStepBatchAndInitNetAllocateNothing) {
+class AllocCounterPrecision : public ::testing::TestWithParam<Precision> {};
+
+TEST_P(AllocCounterPrecision, StepStepBatchAndInitNetAllocateNothing) {
   const BlockShape shape{37, 45, 11, 2, {69, 24, 40}};
-  const RecurrentNet net = RecurrentNet::from_tensors(random_block_tensors(shape, "net", 5), "net");
+  const RecurrentNet net =
+      RecurrentNet::from_tensors(random_block_tensors(shape, "net", 5), "net").with_precision(GetParam());
   RecurrentState state(net);
   std::vector<float> in(net.input_size(), 0.25f);
   std::vector<float> out(net.output_size());
@@ -41,7 +46,7 @@ TEST(AllocCounter, StepStepBatchAndInitNetAllocateNothing) {
   for (auto& s : batch) batch_states.push_back(&s);
   std::vector<float> batch_in(batch.size() * net.input_size(), 0.5f), batch_out(batch.size() * net.output_size());
 
-  for (KernelPath path : {KernelPath::kPortable, KernelPath::kAvx2, KernelPath::kAvx512}) {
+  for (KernelPath path : all_kernel_paths()) {
     if (!kernel_path_supported(path)) continue;
     const KernelPath before = active_kernel_path();
     set_kernel_path(path);
@@ -58,6 +63,10 @@ TEST(AllocCounter, StepStepBatchAndInitNetAllocateNothing) {
     EXPECT_EQ(allocations, 0) << to_string(path);
   }
 }
+
+INSTANTIATE_TEST_SUITE_P(Precisions, AllocCounterPrecision,
+                         ::testing::Values(Precision::kFp32, Precision::kBf16, Precision::kInt8),
+                         [](const auto& info) { return std::string(to_string(info.param)); });
 
 }  // namespace
 }  // namespace robustcap::nn

@@ -56,7 +56,7 @@ TEST(LstmGates, MatchesCellEquationsAndPathsAgreeBitwise) {
       ASSERT_NEAR(c_portable[j], c, 1e-6 * (1.0 + std::abs(c))) << h << " " << j;
       ASSERT_NEAR(h_portable[j], sig(z[3 * h + j]) * std::tanh(c), 1e-6) << h << " " << j;
     }
-    for (auto path : {KernelPath::kAvx2, KernelPath::kAvx512}) {
+    for (auto path : all_kernel_paths()) {
       if (!kernel_path_supported(path)) continue;
       std::vector<float> c = c0, hh(h);
       lstm_gates(path, z.data(), h, c.data(), hh.data());

@@ -17,7 +17,7 @@ namespace {
 
 std::vector<KernelPath> supported_paths() {
   std::vector<KernelPath> paths;
-  for (auto p : {KernelPath::kPortable, KernelPath::kAvx2, KernelPath::kAvx512}) {
+  for (auto p : all_kernel_paths()) {
     if (kernel_path_supported(p)) paths.push_back(p);
   }
   return paths;
@@ -151,7 +151,7 @@ TEST(MatvecBatch, EachVectorGetsTheBitsOfASingleProduct) {
 }
 
 TEST(KernelPath, NamesRoundTrip) {
-  for (auto p : {KernelPath::kPortable, KernelPath::kAvx2, KernelPath::kAvx512}) {
+  for (auto p : all_kernel_paths()) {
     EXPECT_EQ(parse_kernel_path(to_string(p)), p);
   }
   EXPECT_FALSE(parse_kernel_path("AVX512"));
@@ -172,7 +172,7 @@ TEST(KernelPath, SetKernelPathSwitchesAndRejectsUnsupported) {
   const KernelPath before = active_kernel_path();
   set_kernel_path(KernelPath::kPortable);
   EXPECT_EQ(active_kernel_path(), KernelPath::kPortable);
-  for (auto p : {KernelPath::kAvx2, KernelPath::kAvx512}) {
+  for (auto p : all_kernel_paths()) {
     if (kernel_path_supported(p)) {
       set_kernel_path(p);
       EXPECT_EQ(active_kernel_path(), p);

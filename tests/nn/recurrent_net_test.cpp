@@ -67,7 +67,7 @@ std::vector<float> run_sequence(const RecurrentNet& net, RecurrentState& state, 
 
 std::vector<KernelPath> supported_paths() {
   std::vector<KernelPath> paths;
-  for (auto p : {KernelPath::kPortable, KernelPath::kAvx2, KernelPath::kAvx512}) {
+  for (auto p : all_kernel_paths()) {
     if (kernel_path_supported(p)) paths.push_back(p);
   }
   return paths;

@@ -8,8 +8,9 @@
 //
 // The weights are repacked at load into the streaming layout of src/nn/packed_matrix.h, with
 // [W_ih | W_hh] fused per layer and b_ih + b_hh summed once, so one LSTM layer is one pass over
-// 4H x (in + H) floats. The kernel path (AVX-512, AVX2, portable) is chosen at run time; all paths
-// give the same bits (see kernel_path.h).
+// 4H x (in + H) floats. The kernel path (AVX-512, AVX2, portable, and the VNNI paths for int8) is
+// chosen at run time; all paths give the same bits for a given weight precision (see
+// kernel_path.h). The weights load in fp32; with_precision() makes a bf16 or int8 copy.
 #include <cstdint>
 #include <memory>
 #include <span>
@@ -18,6 +19,7 @@
 #include <vector>
 
 #include "robustcap/io/tensor.h"
+#include "robustcap/nn/precision.h"
 
 namespace robustcap::nn {
 
@@ -33,6 +35,17 @@ class RecurrentNet {
   // misshaped or non-finite tensor of this net.
   static RecurrentNet from_tensors(const io::TensorMap& tensors, std::string_view prefix);
 
+  // This net with the step weights (linear1, the fused LSTM layers, linear2) in `precision`,
+  // converted here, once (init_net stays fp32: it runs once per sequence). The result shares no
+  // mutable data with this net; its states are its own (RecurrentState(result)). kBf16: each
+  // weight rounded to bf16 (nearest even), products in fp32. kInt8: symmetric per-row int8 weights
+  // (W_ih and W_hh parts of an LSTM row scaled separately), each step's inputs quantised per
+  // vector, exact integer dot products (matvec.h has the formula). with_precision(precision())
+  // returns this net. Throws robustcap::Error(kUnsupported) when converting a bf16 or int8 net to
+  // another precision (convert the fp32 net instead: re-quantising loses accuracy twice).
+  RecurrentNet with_precision(Precision precision) const;
+  Precision precision() const noexcept;
+
   int input_size() const noexcept;
   int hidden_size() const noexcept;
   int output_size() const noexcept;
@@ -43,7 +56,8 @@ class RecurrentNet {
   // Parameters as stored in the state dict (both LSTM biases counted), init_net included.
   std::int64_t parameter_count() const noexcept;
   // Weight bytes streamed by one step (everything step() reads once), packed layout with its
-  // padding; init_net excluded (step() does not read it).
+  // padding, in this net's precision (int8: the row scales and the VNNI kernels' offset sums
+  // included); biases included, init_net excluded (step() does not read it).
   std::int64_t step_bytes() const noexcept;
 
   // Implementation detail (src/nn/recurrent_net_impl.h), for the kernels and white-box tests.
@@ -80,7 +94,8 @@ class RecurrentState {
   std::vector<float> buffer_;
 };
 
-// One time step: out = linear2(LSTM(ReLU(linear1(in)))) and the state advances.
+// One time step: out = linear2(LSTM(ReLU(linear1(in)))) and the state advances (in the net's
+// precision; in int8 the inputs of each product are quantised here, into the state's scratch).
 // Preconditions (checked; a violation is a programming error and aborts with a message):
 // in.size() == input_size(), out.size() == output_size(), state made for this net.
 void step(const RecurrentNet& net, RecurrentState& state, std::span<const float> in, std::span<float> out);

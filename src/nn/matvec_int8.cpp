@@ -1,0 +1,284 @@
+// The int8 matrix-vector kernels (matvec.h): per-row int8 weights, per-step int8 inputs, exact int32
+// dot products, one shared fp32 epilogue.
+//
+// Every path computes the same integers (integer sums do not depend on their order), then the same
+// scalar epilogue, so all paths give the same bits:
+// - portable: plain C++ over s8 x s8;
+// - avx2 (also used by "avx512", AVX-512F without VNNI): sign-extend 16 bytes to int16 and
+//   vpmaddwd, exact (|q| <= 127, pair sums far from int32's range; vpmaddubsw is not used: its int16
+//   pair sums saturate);
+// - avxvnni / avx512vnni: vpdpbusd, which multiplies u8 by s8: the inputs are offset by 128 (an xor
+//   of the sign bit) and 128 * (sum of the row's q), precomputed at load, is subtracted.
+// Worst case |dot| <= 255 * 127 * columns, inside int32 for up to 66,000 columns per group.
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+
+#include "nn/matvec.h"
+
+#if defined(__GNUC__) && defined(__x86_64__)
+#include <immintrin.h>
+#define ROBUSTCAP_HAVE_X86_PATHS 1
+#endif
+
+// The epilogue's products and sums stay separately rounded on every path (no FMA contraction).
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC optimize("fp-contract=off")
+#elif defined(__clang__)
+#pragma clang fp contract(off)
+#endif
+
+namespace robustcap::nn::detail {
+
+namespace {
+
+constexpr std::uintptr_t kPageBytes = 4096;
+constexpr std::uintptr_t kChunkBytes = kBlockRows * kInt8Lanes;  // 512 B: one chunk of a row block
+constexpr int kPrefetchBytes = 32768;                             // as the fp32 kernels: 8 pages ahead
+static_assert(kPageBytes % kChunkBytes == 0);
+constexpr int kMaxStepBatchInt8 = 16;  // vectors per pass of matvec_batch (their scales on the stack)
+
+// One software prefetch per 4 KB page of weights (the reasoning of matvec.cpp).
+__attribute__((always_inline)) inline void prefetch_chunk(const std::int8_t* p) noexcept {
+#if defined(__GNUC__)
+  if ((reinterpret_cast<std::uintptr_t>(p) & (kPageBytes - 1)) < kChunkBytes) __builtin_prefetch(p + kPrefetchBytes, 0, 3);
+#else
+  (void)p;
+#endif
+}
+
+// (The x86 dots() are inlined into their flattened callers below; always_inline would fail in the
+// generic int8_body, which has no target attributes.)
+// The exact dot products of the kBlockRows rows of one block's column group with its inputs:
+// p = the group's first chunk in the block, xq = the group's first input byte, offsets = the
+// rows' 128 * sum(q) (used by the u8 x s8 kernels).
+struct PortableDots {
+  static void dots(const std::int8_t* p, int chunks, const std::int8_t* xq, const std::int32_t*, bool prefetch,
+                   std::int32_t (&out)[kBlockRows]) noexcept {
+    std::int32_t acc[kBlockRows] = {};
+    for (int k = 0; k < chunks; ++k) {
+      const std::int8_t* xk = xq + k * kInt8Lanes;
+      if (prefetch) prefetch_chunk(p);
+      for (int r = 0; r < kBlockRows; ++r) {
+        std::int32_t sum = 0;
+        for (int j = 0; j < kInt8Lanes; ++j) sum += static_cast<std::int32_t>(p[r * kInt8Lanes + j]) * xk[j];
+        acc[r] += sum;
+      }
+      p += kChunkBytes;
+    }
+    for (int r = 0; r < kBlockRows; ++r) out[r] = acc[r];
+  }
+};
+
+#ifdef ROBUSTCAP_HAVE_X86_PATHS
+
+__attribute__((target("avx2"), always_inline)) inline std::int32_t sum_lanes(__m256i v) noexcept {
+  __m128i s = _mm_add_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256(v, 1));
+  s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0x4e));
+  s = _mm_add_epi32(s, _mm_shuffle_epi32(s, 0xb1));
+  return _mm_cvtsi128_si32(s);
+}
+
+struct Avx2Dots {
+  __attribute__((target("avx2"))) static void dots(const std::int8_t* p, int chunks,
+                                                                  const std::int8_t* xq, const std::int32_t*,
+                                                                  bool prefetch,
+                                                                  std::int32_t (&out)[kBlockRows]) noexcept {
+    __m256i acc[kBlockRows];
+    for (auto& a : acc) a = _mm256_setzero_si256();
+    for (int k = 0; k < chunks; ++k) {
+      __m256i x16[4];
+      for (int i = 0; i < 4; ++i) {
+        x16[i] = _mm256_cvtepi8_epi16(_mm_loadu_si128(reinterpret_cast<const __m128i*>(xq + k * kInt8Lanes + 16 * i)));
+      }
+      if (prefetch) prefetch_chunk(p);
+      for (int r = 0; r < kBlockRows; ++r) {
+        for (int i = 0; i < 4; ++i) {
+          const __m256i w16 =
+              _mm256_cvtepi8_epi16(_mm_load_si128(reinterpret_cast<const __m128i*>(p + r * kInt8Lanes + 16 * i)));
+          acc[r] = _mm256_add_epi32(acc[r], _mm256_madd_epi16(w16, x16[i]));
+        }
+      }
+      p += kChunkBytes;
+    }
+    for (int r = 0; r < kBlockRows; ++r) out[r] = sum_lanes(acc[r]);
+  }
+};
+
+struct AvxVnniDots {
+  __attribute__((target("avx2,avxvnni"))) static void dots(const std::int8_t* p, int chunks,
+                                                                          const std::int8_t* xq,
+                                                                          const std::int32_t* offsets, bool prefetch,
+                                                                          std::int32_t (&out)[kBlockRows]) noexcept {
+    const __m256i flip = _mm256_set1_epi8(static_cast<char>(0x80));
+    __m256i acc[kBlockRows];
+    for (auto& a : acc) a = _mm256_setzero_si256();
+    for (int k = 0; k < chunks; ++k) {
+      const std::int8_t* xk = xq + k * kInt8Lanes;
+      const __m256i x0 = _mm256_xor_si256(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(xk)), flip);
+      const __m256i x1 = _mm256_xor_si256(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(xk + 32)), flip);
+      if (prefetch) prefetch_chunk(p);
+      for (int r = 0; r < kBlockRows; ++r) {
+        const auto* wr = reinterpret_cast<const __m256i*>(p + r * kInt8Lanes);
+        acc[r] = _mm256_dpbusd_avx_epi32(acc[r], x0, _mm256_load_si256(wr));
+        acc[r] = _mm256_dpbusd_avx_epi32(acc[r], x1, _mm256_load_si256(wr + 1));
+      }
+      p += kChunkBytes;
+    }
+    for (int r = 0; r < kBlockRows; ++r) out[r] = sum_lanes(acc[r]) - offsets[r];
+  }
+};
+
+struct Avx512VnniDots {
+  __attribute__((target("avx512f,avx512bw,avx512vnni"))) static void dots(
+      const std::int8_t* p, int chunks, const std::int8_t* xq, const std::int32_t* offsets, bool prefetch,
+      std::int32_t (&out)[kBlockRows]) noexcept {
+    const __m512i flip = _mm512_set1_epi8(static_cast<char>(0x80));
+    __m512i acc[kBlockRows];
+    for (auto& a : acc) a = _mm512_setzero_si512();
+    for (int k = 0; k < chunks; ++k) {
+      const __m512i xk = _mm512_xor_si512(_mm512_loadu_si512(xq + k * kInt8Lanes), flip);
+      if (prefetch) prefetch_chunk(p);
+      for (int r = 0; r < kBlockRows; ++r) acc[r] = _mm512_dpbusd_epi32(acc[r], xk, _mm512_load_si512(p + r * kInt8Lanes));
+      p += kChunkBytes;
+    }
+    for (int r = 0; r < kBlockRows; ++r) out[r] = _mm512_reduce_add_epi32(acc[r]) - offsets[r];
+  }
+};
+
+#endif
+
+// y rows of one block: float(dot_0) * (s_w0 * s_x0) [+ float(dot_1) * (s_w1 * s_x1)] + bias.
+__attribute__((always_inline)) inline void store_block(const PackedInt8Matrix& w, int row0,
+                                                       const std::int32_t (&dots)[kMaxInt8Groups][kBlockRows],
+                                                       const float* sx, const float* bias, float* y) noexcept {
+  const int n = std::min(kBlockRows, w.rows() - row0);
+  for (int r = 0; r < n; ++r) {
+    const int row = row0 + r;
+    float v = static_cast<float>(dots[0][r]) * (w.scales(0)[row] * sx[0]);
+    for (int g = 1; g < w.group_count(); ++g) v = v + static_cast<float>(dots[g][r]) * (w.scales(g)[row] * sx[g]);
+    y[row] = v + bias[row];
+  }
+}
+
+// All vectors' products, block by block (each block read from memory once, then from cache).
+template <class Kernel>
+__attribute__((always_inline)) inline void int8_body(const PackedInt8Matrix& w, const std::int8_t* const* xqs,
+                                                     const float (*sxs)[kMaxInt8Groups], int count, const float* bias,
+                                                     float* const* ys) noexcept {
+  const std::size_t block_bytes = static_cast<std::size_t>(w.chunks()) * kChunkBytes;
+  for (int block = 0; block < w.row_blocks(); ++block) {
+    const int row0 = block * kBlockRows;
+    const std::int8_t* block_data = w.data() + block * block_bytes;
+    for (int v = 0; v < count; ++v) {
+      std::int32_t dots[kMaxInt8Groups][kBlockRows];
+      for (int g = 0; g < w.group_count(); ++g) {
+        const Int8Group& group = w.group(g);
+        Kernel::dots(block_data + static_cast<std::size_t>(group.q_column / kInt8Lanes) * kChunkBytes, group.chunks(),
+                     xqs[v] + group.q_column, w.offset_sums(g) + row0, v == 0, dots[g]);
+      }
+      store_block(w, row0, dots, sxs[v], bias, ys[v]);
+    }
+  }
+}
+
+void int8_portable(const PackedInt8Matrix& w, const std::int8_t* const* xqs, const float (*sxs)[kMaxInt8Groups],
+                   int count, const float* bias, float* const* ys) noexcept {
+  int8_body<PortableDots>(w, xqs, sxs, count, bias, ys);
+}
+
+#ifdef ROBUSTCAP_HAVE_X86_PATHS
+__attribute__((target("avx2"), flatten)) void int8_avx2(const PackedInt8Matrix& w, const std::int8_t* const* xqs,
+                                               const float (*sxs)[kMaxInt8Groups], int count, const float* bias,
+                                               float* const* ys) noexcept {
+  int8_body<Avx2Dots>(w, xqs, sxs, count, bias, ys);
+}
+__attribute__((target("avx2,avxvnni"), flatten)) void int8_avxvnni(const PackedInt8Matrix& w, const std::int8_t* const* xqs,
+                                                          const float (*sxs)[kMaxInt8Groups], int count,
+                                                          const float* bias, float* const* ys) noexcept {
+  int8_body<AvxVnniDots>(w, xqs, sxs, count, bias, ys);
+}
+__attribute__((target("avx512f,avx512bw,avx512vnni"), flatten)) void int8_avx512vnni(
+    const PackedInt8Matrix& w, const std::int8_t* const* xqs, const float (*sxs)[kMaxInt8Groups], int count,
+    const float* bias, float* const* ys) noexcept {
+  int8_body<Avx512VnniDots>(w, xqs, sxs, count, bias, ys);
+}
+#endif
+
+void quantise_groups(const PackedInt8Matrix& w, const float* x, std::int8_t* xq, float (&sx)[kMaxInt8Groups]) noexcept {
+  for (int g = 0; g < w.group_count(); ++g) {
+    const Int8Group& group = w.group(g);
+    sx[g] = quantise_symmetric(x + group.column, group.cols, xq + group.q_column, group.chunks() * kInt8Lanes);
+  }
+}
+
+}  // namespace
+
+float quantise_symmetric(const float* x, int n, std::int8_t* q, int padded_n) noexcept {
+  float max_abs = 0.0f;
+  for (int i = 0; i < n; ++i) {
+    const float a = std::fabs(x[i]);
+    max_abs = a > max_abs ? a : max_abs;
+  }
+  // A (near) zero vector quantises to zeros with scale 0 (its products are 0); below 1e-30 the
+  // inverse scale could overflow.
+  if (!(max_abs >= 1e-30f)) {
+    std::memset(q, 0, static_cast<std::size_t>(padded_n));
+    return 0.0f;
+  }
+  const float inverse_scale = 127.0f / max_abs;
+  constexpr float kRound = 12582912.0f;  // 1.5 * 2^23: adding it rounds to an integer, half to even
+  for (int i = 0; i < n; ++i) {
+    float v = x[i] * inverse_scale;
+    v = v > 127.0f ? 127.0f : v;
+    v = v < -127.0f ? -127.0f : v;
+    v = (v + kRound) - kRound;
+    q[i] = static_cast<std::int8_t>(static_cast<int>(v));
+  }
+  std::memset(q + n, 0, static_cast<std::size_t>(padded_n - n));
+  return max_abs / 127.0f;
+}
+
+void matvec_batch(KernelPath path, const PackedInt8Matrix& w, const float* const* xs, int count, const float* bias,
+                  std::int8_t* const* xqs, float* const* ys) noexcept {
+  float sxs[kMaxStepBatchInt8][kMaxInt8Groups];
+  // In passes of kMaxStepBatchInt8 vectors (their scales live on the stack).
+  for (int first = 0; first < count; first += kMaxStepBatchInt8) {
+    const int n = std::min(kMaxStepBatchInt8, count - first);
+    for (int k = 0; k < n; ++k) quantise_groups(w, xs[first + k], xqs[first + k], sxs[k]);
+    switch (path) {
+#ifdef ROBUSTCAP_HAVE_X86_PATHS
+      case KernelPath::kAvx512Vnni:
+        int8_avx512vnni(w, xqs + first, sxs, n, bias, ys + first);
+        break;
+      case KernelPath::kAvxVnni:
+        int8_avxvnni(w, xqs + first, sxs, n, bias, ys + first);
+        break;
+      case KernelPath::kAvx512:
+      case KernelPath::kAvx2:
+        int8_avx2(w, xqs + first, sxs, n, bias, ys + first);
+        break;
+#endif
+      default:
+        int8_portable(w, xqs + first, sxs, n, bias, ys + first);
+        break;
+    }
+  }
+}
+
+void matvec_batch(const PackedInt8Matrix& w, const float* const* xs, int count, const float* bias,
+                  std::int8_t* const* xqs, float* const* ys) noexcept {
+  matvec_batch(active_kernel_path(), w, xs, count, bias, xqs, ys);
+}
+
+void matvec(KernelPath path, const PackedInt8Matrix& w, const float* x, const float* bias, std::int8_t* xq,
+            float* y) noexcept {
+  matvec_batch(path, w, &x, 1, bias, &xq, &y);
+}
+
+void matvec(const PackedInt8Matrix& w, const float* x, const float* bias, std::int8_t* xq, float* y) noexcept {
+  matvec(active_kernel_path(), w, x, bias, xq, y);
+}
+
+}  // namespace robustcap::nn::detail
