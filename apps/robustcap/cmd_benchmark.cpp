@@ -18,6 +18,7 @@
 #include "motion_files.h"
 #include "refine_options.h"
 #include "default_model.h"
+#include "precision_option.h"
 #include "progress_bar.h"
 #include "robustcap/base/error.h"
 #include "robustcap/body/body_model.h"
@@ -52,6 +53,8 @@ struct BenchmarkArgs {
   std::string refine;          // conditions to refine after the online pass
   bool refine_both = false;    // both IMU-term variants
   RefineArgs refine_args;
+  std::string precision;          // of the main runs
+  std::string compare_precision;  // other precisions compared with the main runs
 };
 
 std::string lower_extension(const fs::path& p) {
@@ -110,7 +113,12 @@ int run_benchmark(const BenchmarkArgs& args) {
   options.validate();
 
   const body::BodyModel body = body::BodyModel::default_body();
-  const fusion::MethodWeights weights = fusion::MethodWeights::load(weights_path);
+  const fusion::MethodWeights weights = load_weights(weights_path, args.precision);
+  for (const std::string& name : split_commas(args.compare_precision)) {
+    const std::optional<nn::Precision> p = nn::parse_precision(name);
+    if (!p) throw Error(ErrorKind::kUsage, "benchmark --compare-precision: expected fp32, bf16 or int8, got '" + name + "'");
+    options.compare.push_back({name + " vs " + args.precision, weights.with_precision(*p)});
+  }
 
   // The clips: every readable file, resampled to 60 fps; unreadable ones are listed and skipped.
   struct Source {
@@ -151,6 +159,8 @@ int run_benchmark(const BenchmarkArgs& args) {
       eval::run_suite(weights, body, clips, options, [&](int done, int total) { bar.update(done, total); });
   const auto summary = eval::summarize_suite(results);
   std::printf("%s", eval::format_suite_tables(summary, args.markdown).c_str());
+  const auto differences = eval::summarize_differences(results);
+  if (!differences.empty()) std::printf("\n%s", eval::format_difference_tables(differences, args.markdown).c_str());
   if (!args.output.empty()) {
     std::error_code ec;
     fs::create_directories(args.output, ec);
@@ -160,7 +170,9 @@ int run_benchmark(const BenchmarkArgs& args) {
     json["seed"] = args.seed;
     json["skipped"] = skipped;
     eval::write_text_file(fs::path(args.output) / "benchmark.json", json.dump(1) + "\n");
-    eval::write_text_file(fs::path(args.output) / "benchmark.md", eval::format_suite_tables(summary, true));
+    std::string markdown = eval::format_suite_tables(summary, true);
+    if (!differences.empty()) markdown += "\n" + eval::format_difference_tables(differences, true);
+    eval::write_text_file(fs::path(args.output) / "benchmark.md", markdown);
     if (!args.quiet) std::fprintf(stderr, "benchmark: wrote benchmark.json and benchmark.md to %s\n", args.output.c_str());
   }
   return 0;
@@ -203,6 +215,10 @@ const CommandRegistration registration("benchmark", 62, [](CLI::App& app) -> Run
   app.add_flag("--refine-both", args->refine_both,
                "also refine with the original objective (IMU term without gradient): rows '<condition>+refine-original'");
   add_refine_options(app, args->refine_args, /*with_K=*/false);
+  add_precision_option(app, args->precision);
+  app.add_option("--compare-precision", args->compare_precision,
+                 "precisions whose output is compared with the main runs' on the same sensors, comma-separated "
+                 "(e.g. bf16,int8): adds a table of the mean joint-angle and root-position differences per group");
   return [args] { return run_benchmark(*args); };
 });
 

@@ -18,6 +18,7 @@
 #include "command_registry.h"
 #include "default_model.h"
 #include "origin_option.h"
+#include "precision_option.h"
 #include "refine_options.h"
 #include "robustcap/base/error.h"
 #include "robustcap/body/body_model.h"
@@ -54,6 +55,7 @@ struct DemoArgs {
   std::uint64_t seed = 7;
   int frames = 0;
   std::string origin;
+  std::string precision;
   bool quiet = false;
   bool refine = false;
   RefineArgs refine_args;
@@ -117,7 +119,7 @@ int run_demo(const DemoArgs& args) {
                                     "give --weights W or --data-dir)");
 
   const body::BodyModel body = body::BodyModel::default_body();
-  const fusion::MethodWeights weights = fusion::MethodWeights::load(weights_path);
+  const fusion::MethodWeights weights = load_weights(weights_path, args.precision);
   const refine::RefineOptions refine_options = args.refine ? cli::refine_options(args.refine_args) : refine::RefineOptions{};
   const std::optional<refine::PosePrior> prior =
       args.refine ? std::optional(refine::load_pose_prior(args.refine_args.prior)) : std::nullopt;
@@ -237,7 +239,8 @@ int run_demo(const DemoArgs& args) {
   for (const auto& e : episodes) episode_text += (episode_text.empty() ? "" : ", ") + synth::to_string(e);
   const std::string what = clip_path.filename().string() + " (" + std::to_string(clip.frames()) +
                            " frames at 60 fps), seed " + std::to_string(args.seed) + ", weights " +
-                           weights_path.filename().string();
+                           weights_path.filename().string() +
+                           (args.precision == "fp32" ? "" : " (" + args.precision + ")");
   bool wrote_report = false;
   if (eval::report_has_three_js()) {
     eval::ReportOptions report_options;
@@ -294,6 +297,7 @@ const CommandRegistration registration("demo", 5, [](CLI::App& app) -> RunFuncti
   app.add_option("--weights", args->weights,
                  "Method weights (.safetensors or the authors' .pt), relative to the data directory unless absolute")
       ->capture_default_str();
+  add_precision_option(app, args->precision);
   app.add_option("--data-dir", args->data_dir,
                  "Directory the relative --clip and --weights paths start from (default: $ROBUSTCAP_DATA_DIR, "
                  "else an installed share/robustcap beside the binary, else the source tree; now " +

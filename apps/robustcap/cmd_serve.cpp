@@ -11,6 +11,7 @@
 #include "command_registry.h"
 #include "default_model.h"
 #include "origin_option.h"
+#include "precision_option.h"
 #include "robustcap/base/error.h"
 #include "robustcap/body/body_model.h"
 #include "robustcap/fusion/method_weights.h"
@@ -21,7 +22,7 @@ namespace robustcap::cli {
 namespace {
 
 struct ServeArgs {
-  std::string weights, body, calibration, origin = "start";
+  std::string weights, body, calibration, origin = "start", precision;
   std::vector<float> vmc_offset;
   live::ServerOptions server;
   int max_subjects = 4;
@@ -37,7 +38,7 @@ int run_serve(ServeArgs& args) {
   sigaddset(&signals, SIGTERM);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
-  const fusion::MethodWeights weights = fusion::MethodWeights::load(args.weights);
+  const fusion::MethodWeights weights = load_weights(args.weights, args.precision);
   const body::BodyModel body = args.body.empty() ? body::BodyModel::default_body() : body::BodyModel::load_smpl_npz(args.body);
   std::optional<live::Calibration> calibration;
   if (!args.calibration.empty()) calibration = live::load_calibration(args.calibration);
@@ -78,6 +79,7 @@ const CommandRegistration registration("serve", 60, [](CLI::App& app) -> RunFunc
   app.add_option("--weights", args->weights,
                  "Method weights (.pt or .safetensors); default: the bundled model, " + std::string(kDefaultModel))
       ->check(CLI::ExistingFile);
+  add_precision_option(app, args->precision);
   app.add_option("--body", args->body, "SMPL body model .npz; default: the built-in body")->check(CLI::ExistingFile);
   app.add_option("--calibration", args->calibration,
                  "Calibration file from `robustcap calibrate` (needed for inertial IMU packets; sets gravity)")

@@ -59,6 +59,37 @@ SuiteRun measure(const MetricsModel& model, const fusion::SequenceResult& result
   return run;
 }
 
+// The angle of a^T b in degrees, as atan2 of its axis part and its trace part (in double): exact
+// near zero, where acos of the trace of float matrices cannot resolve less than ~0.03 degrees.
+double angle_between_deg(const Mat3f& a, const Mat3f& b) {
+  const Eigen::Matrix3d r = a.cast<double>().transpose() * b.cast<double>();
+  const Eigen::Vector3d axis(r(2, 1) - r(1, 2), r(0, 2) - r(2, 0), r(1, 0) - r(0, 1));
+  return std::atan2(0.5 * axis.norm(), 0.5 * (r.trace() - 1.0)) * 180.0 / M_PI;
+}
+
+}  // namespace
+
+OutputDifference difference_between(const std::string& name, const fusion::SequenceResult& main,
+                                    const fusion::SequenceResult& other) {
+  OutputDifference d;
+  d.name = name;
+  for (std::size_t i = 0; i < main.pose.size(); ++i) {
+    const double angle = angle_between_deg(main.pose[i], other.pose[i]);
+    d.joint_angle_deg += angle;
+    d.max_joint_angle_deg = std::max(d.max_joint_angle_deg, angle);
+  }
+  d.joint_angle_deg /= std::max<std::size_t>(1, main.pose.size());
+  for (std::size_t t = 0; t < main.p_camera_root.size(); ++t) {
+    const double cm = 1e2 * static_cast<double>((main.p_camera_root[t] - other.p_camera_root[t]).norm());
+    d.root_cm += cm;
+    d.max_root_cm = std::max(d.max_root_cm, cm);
+  }
+  d.root_cm /= std::max<std::size_t>(1, main.p_camera_root.size());
+  return d;
+}
+
+namespace {
+
 // Every condition of one clip, in the order of `conditions`.
 std::vector<SuiteRun> run_clip(const fusion::MethodWeights& weights, const body::BodyModel& body,
                                const MetricsModel& model, const SuiteClip& clip, const SuiteOptions& options,
@@ -107,6 +138,12 @@ std::vector<SuiteRun> run_clip(const fusion::MethodWeights& weights, const body:
       runs.push_back(std::move(run));
     };
     add_run(result, condition, 0.0);
+    for (const ComparedWeights& compared : options.compare) {
+      fusion::Estimator other_estimator(compared.weights, body, estimator_options);
+      fusion::SequenceResult other;
+      fusion::run_sequence(other_estimator, recording, other);
+      runs.back().differences.push_back(difference_between(compared.name, result, other));
+    }
     if (std::find(options.refine.begin(), options.refine.end(), condition) == options.refine.end()) continue;
     refine::RefineOptions refine_options = options.refine_options;
     refine_options.threads = 1;
@@ -139,6 +176,9 @@ void SuiteOptions::validate() const {
   }
   if (!refine.empty() && !prior) throw Error(ErrorKind::kValue, "suite refine: expected a pose prior, got none");
   if (!refine.empty()) refine_options.validate();
+  for (const ComparedWeights& compared : compare) {
+    if (compared.name.empty()) throw Error(ErrorKind::kValue, "suite compare: expected a name for every compared weights");
+  }
   camera.validate();
   synthesis.validate();
   estimator.validate();
@@ -287,6 +327,95 @@ std::vector<SuiteSummary> summarize_suite(const SuiteResults& results) {
   return out;
 }
 
+std::vector<DifferenceSummary> summarize_differences(const SuiteResults& results) {
+  std::vector<DifferenceSummary> out;
+  std::vector<std::string> names;
+  for (const SuiteRun& r : results.runs)
+    for (const OutputDifference& d : r.differences)
+      if (std::find(names.begin(), names.end(), d.name) == names.end()) names.push_back(d.name);
+  for (const std::string& name : names) {
+    const std::size_t first = out.size();
+    for (const std::string& group : results.groups) {
+      for (const std::string& condition : results.conditions) {
+        DifferenceSummary s{group, condition, name};
+        for (const SuiteRun& r : results.runs) {
+          if (r.group != group || r.condition != condition) continue;
+          for (const OutputDifference& d : r.differences) {
+            if (d.name != name) continue;
+            ++s.clips;
+            s.joint_angle_deg += d.joint_angle_deg;
+            s.root_cm += d.root_cm;
+            s.worst_clip_joint_angle_deg = std::max(s.worst_clip_joint_angle_deg, d.joint_angle_deg);
+            s.worst_clip_root_cm = std::max(s.worst_clip_root_cm, d.root_cm);
+            s.max_joint_angle_deg = std::max(s.max_joint_angle_deg, d.max_joint_angle_deg);
+            s.max_root_cm = std::max(s.max_root_cm, d.max_root_cm);
+          }
+        }
+        if (s.clips == 0) continue;
+        s.joint_angle_deg /= s.clips;
+        s.root_cm /= s.clips;
+        out.push_back(s);
+      }
+    }
+    if (results.groups.size() < 2) continue;
+    for (const std::string& condition : results.conditions) {
+      DifferenceSummary mean{"mean", condition, name};
+      int groups = 0;
+      for (std::size_t i = first; i < out.size(); ++i) {
+        const DifferenceSummary& s = out[i];
+        if (s.condition != condition || s.group == "mean") continue;
+        ++groups;
+        mean.clips += s.clips;
+        mean.joint_angle_deg += s.joint_angle_deg;
+        mean.root_cm += s.root_cm;
+        mean.worst_clip_joint_angle_deg = std::max(mean.worst_clip_joint_angle_deg, s.worst_clip_joint_angle_deg);
+        mean.worst_clip_root_cm = std::max(mean.worst_clip_root_cm, s.worst_clip_root_cm);
+        mean.max_joint_angle_deg = std::max(mean.max_joint_angle_deg, s.max_joint_angle_deg);
+        mean.max_root_cm = std::max(mean.max_root_cm, s.max_root_cm);
+      }
+      if (groups == 0) continue;
+      mean.joint_angle_deg /= groups;
+      mean.root_cm /= groups;
+      out.push_back(mean);
+    }
+  }
+  return out;
+}
+
+std::string format_difference_tables(std::span<const DifferenceSummary> summary, bool markdown) {
+  std::string text;
+  char line[512];
+  std::vector<std::string> titles;  // "<name> against the main weights" per name, in order
+  for (const DifferenceSummary& s : summary)
+    if (std::find(titles.begin(), titles.end(), s.name) == titles.end()) titles.push_back(s.name);
+  for (const std::string& name : titles) {
+    const std::string title = name + " against the main weights (same sensors; mean over clips, worst clip, worst frame)";
+    text += (text.empty() ? "" : "\n") + (markdown ? "**" + title + "**\n" : title + "\n");
+    if (markdown) {
+      text += "\n| group | condition | clips | joint angle deg | worst clip | worst joint-frame | root cm | worst clip | "
+              "worst frame |\n|---|---|---|---|---|---|---|---|---|\n";
+    } else {
+      std::snprintf(line, sizeof line, "%-16s %-10s %6s %11s %11s %11s %9s %11s %11s\n", "group", "condition", "clips",
+                    "angle deg", "worst clip", "worst frame", "root cm", "worst clip", "worst frame");
+      text += line;
+    }
+    for (const DifferenceSummary& s : summary) {
+      if (s.name != name) continue;
+      if (markdown) {
+        std::snprintf(line, sizeof line, "| %s | %s | %d | %.3f | %.3f | %.2f | %.3f | %.3f | %.2f |\n", s.group.c_str(),
+                      s.condition.c_str(), s.clips, s.joint_angle_deg, s.worst_clip_joint_angle_deg, s.max_joint_angle_deg,
+                      s.root_cm, s.worst_clip_root_cm, s.max_root_cm);
+      } else {
+        std::snprintf(line, sizeof line, "%-16s %-10s %6d %11.3f %11.3f %11.2f %9.3f %11.3f %11.2f\n", s.group.c_str(),
+                      s.condition.c_str(), s.clips, s.joint_angle_deg, s.worst_clip_joint_angle_deg, s.max_joint_angle_deg,
+                      s.root_cm, s.worst_clip_root_cm, s.max_root_cm);
+      }
+      text += line;
+    }
+  }
+  return text;
+}
+
 std::string format_suite_tables(std::span<const SuiteSummary> summary, bool markdown) {
   std::string text;
   char line[512];
@@ -376,6 +505,16 @@ nlohmann::json suite_to_json(const SuiteResults& results, std::span<const SuiteS
                     {"refine_ms_per_frame", r.refine_ms_per_frame},
                     {"regime_frames", regimes(r.regime_frames)},
                     {"regime_mpjpe_mm", finite_regimes(mean)}});
+    if (!r.differences.empty()) {
+      nlohmann::json differences = nlohmann::json::array();
+      for (const OutputDifference& d : r.differences)
+        differences.push_back({{"name", d.name},
+                               {"joint_angle_deg", d.joint_angle_deg},
+                               {"max_joint_angle_deg", d.max_joint_angle_deg},
+                               {"root_cm", d.root_cm},
+                               {"max_root_cm", d.max_root_cm}});
+      runs.back()["differences"] = std::move(differences);
+    }
   }
   nlohmann::json rows = nlohmann::json::array();
   for (const SuiteSummary& s : summary) {
@@ -393,7 +532,24 @@ nlohmann::json suite_to_json(const SuiteResults& results, std::span<const SuiteS
                     {"regime_share", regimes(s.regime_share)},
                     {"regime_mpjpe_mm", finite_regimes(s.regime_mpjpe_mm)}});
   }
-  return {{"groups", results.groups}, {"conditions", results.conditions}, {"summary", rows}, {"runs", runs}};
+  nlohmann::json out = {{"groups", results.groups}, {"conditions", results.conditions}, {"summary", rows}, {"runs", runs}};
+  const std::vector<DifferenceSummary> differences = summarize_differences(results);
+  if (!differences.empty()) {
+    nlohmann::json diff_rows = nlohmann::json::array();
+    for (const DifferenceSummary& s : differences)
+      diff_rows.push_back({{"group", s.group},
+                           {"condition", s.condition},
+                           {"name", s.name},
+                           {"clips", s.clips},
+                           {"joint_angle_deg", s.joint_angle_deg},
+                           {"worst_clip_joint_angle_deg", s.worst_clip_joint_angle_deg},
+                           {"max_joint_angle_deg", s.max_joint_angle_deg},
+                           {"root_cm", s.root_cm},
+                           {"worst_clip_root_cm", s.worst_clip_root_cm},
+                           {"max_root_cm", s.max_root_cm}});
+    out["differences"] = std::move(diff_rows);
+  }
+  return out;
 }
 
 }  // namespace robustcap::eval

@@ -1,10 +1,15 @@
 #include "robustcap/fusion/method_weights.h"
 
+#include <algorithm>
 #include <array>
+#include <atomic>
 #include <charconv>
 #include <cmath>
+#include <exception>
+#include <optional>
 #include <set>
 #include <system_error>
+#include <thread>
 #include <vector>
 
 #include "robustcap/base/error.h"
@@ -52,7 +57,8 @@ std::vector<ExpectedTensor> expected_tensors(Net n, std::int64_t H) {
 }
 
 // The width of net n: columns of rnn.weight_hh_l0, else rows of linear1.weight; -1 if neither.
-std::int64_t width_of(const io::TensorMap& tensors, Net n) {
+template <typename Map>
+std::int64_t width_of(const Map& tensors, Net n) {
   const std::string p(net_name(n));
   if (auto it = tensors.find(p + ".rnn.weight_hh_l0"); it != tensors.end() && it->second.shape.size() == 2)
     return it->second.shape[1];
@@ -104,7 +110,11 @@ struct MethodWeights::Impl {
   std::vector<nn::RecurrentNet> nets;
 };
 
-std::string MethodWeights::check(const io::TensorMap& tensors) {
+namespace {
+
+// Spec §3.5 problems of a name -> tensor (or view) map: names and shapes only.
+template <typename Map>
+std::string check_names_and_shapes(const Map& tensors) {
   std::string problems;
   auto add = [&](const std::string& line) {
     if (!problems.empty()) problems += "; ";
@@ -134,16 +144,61 @@ std::string MethodWeights::check(const io::TensorMap& tensors) {
   return problems;
 }
 
+// Builds the six nets, on up to `threads` threads (the nets are independent; each packs its own
+// tensors). The largest nets go first so the threads finish together. An error of a net is
+// rethrown after all threads end, the first net's in kNets order, as a sequential build would.
+std::vector<nn::RecurrentNet> build_nets(const io::TensorViewMap& tensors, unsigned threads) {
+  std::array<std::optional<nn::RecurrentNet>, kNumNets> nets;
+  std::array<std::exception_ptr, kNumNets> errors;
+  std::array<int, kNumNets> order{};
+  std::array<std::int64_t, kNumNets> size{};
+  for (int i = 0; i < kNumNets; ++i) {
+    order[i] = i;
+    const std::int64_t H = width_of(tensors, kNets[i]);
+    size[i] = H * H;
+  }
+  std::stable_sort(order.begin(), order.end(), [&size](int a, int b) { return size[a] > size[b]; });
+  std::atomic<int> next{0};
+  auto work = [&]() {
+    for (int k; (k = next.fetch_add(1)) < kNumNets;) {
+      const int i = order[k];
+      try {
+        nets[i] = nn::RecurrentNet::from_tensors(tensors, net_name(kNets[i]));
+      } catch (...) {
+        errors[i] = std::current_exception();
+      }
+    }
+  };
+  std::vector<std::thread> helpers;
+  for (unsigned t = 1; t < std::min<unsigned>(threads, kNumNets); ++t) helpers.emplace_back(work);
+  work();
+  for (auto& t : helpers) t.join();
+  for (const auto& e : errors) {
+    if (e) std::rethrow_exception(e);
+  }
+  std::vector<nn::RecurrentNet> out;
+  out.reserve(kNumNets);
+  for (auto& n : nets) out.push_back(std::move(*n));
+  return out;
+}
+
+}  // namespace
+
+std::string MethodWeights::check(const io::TensorMap& tensors) { return check_names_and_shapes(tensors); }
+
 MethodWeights MethodWeights::from_tensors(const io::TensorMap& tensors, std::string_view source) {
-  const std::string problems = check(tensors);
+  return from_tensors(io::view_tensors(tensors), source);
+}
+
+MethodWeights MethodWeights::from_tensors(const io::TensorViewMap& tensors, std::string_view source) {
+  const std::string problems = check_names_and_shapes(tensors);
   if (!problems.empty()) {
     throw Error(ErrorKind::kShape,
                 std::string(source) + ": not the method's six networks (spec 3.5): " + problems);
   }
   auto impl = std::make_shared<Impl>();
   impl->source = std::string(source);
-  impl->nets.reserve(kNumNets);
-  for (Net n : kNets) impl->nets.push_back(nn::RecurrentNet::from_tensors(tensors, net_name(n)));
+  impl->nets = build_nets(tensors, std::max(1u, std::thread::hardware_concurrency()));
   MethodWeights w;
   w.impl_ = std::move(impl);
   return w;
@@ -189,15 +244,28 @@ void check_method_metadata(const std::map<std::string, std::string>& metadata, s
 MethodWeights MethodWeights::load(const std::filesystem::path& path) {
   const std::string ext = path.extension().string();
   // The authors' checkpoint carries no metadata: it is the paper's 60 fps and velocity scale 3.
-  if (ext == ".pt" || ext == ".pth") return from_tensors(io::read_torch_state_dict(path), path.string());
+  // Both formats are read in place (mapped) and packed from there, so the weights are copied once.
+  if (ext == ".pt" || ext == ".pth") return from_tensors(io::map_torch_state_dict(path).tensors, path.string());
   if (ext == ".safetensors") {
-    const io::SafetensorsFile file = io::read_safetensors(path);
+    const io::MappedTensors file = io::map_safetensors(path);
     check_method_metadata(file.metadata, path.string());
     return from_tensors(file.tensors, path.string());
   }
   throw Error(ErrorKind::kUnsupported,
               path.string() + ": expected a weights file ending in .pt, .pth or .safetensors, got '" + ext + "'");
 }
+
+MethodWeights MethodWeights::with_precision(nn::Precision precision) const {
+  auto impl = std::make_shared<Impl>();
+  impl->source = impl_->source;
+  impl->nets.reserve(kNumNets);
+  for (const nn::RecurrentNet& n : impl_->nets) impl->nets.push_back(n.with_precision(precision));
+  MethodWeights w;
+  w.impl_ = std::move(impl);
+  return w;
+}
+
+nn::Precision MethodWeights::precision() const noexcept { return impl_->nets.front().precision(); }
 
 const nn::RecurrentNet& MethodWeights::net(Net n) const noexcept { return impl_->nets[index(n)]; }
 

@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "robustcap/base/error.h"
+#include "robustcap/io/torch_checkpoint.h"
 #include "robustcap/synth/procedural_motion.h"
 
 namespace robustcap::eval {
@@ -141,6 +142,82 @@ TEST(Suite, SummaryIsTheMeanOverClipsThenOverGroups) {
   EXPECT_EQ(j["runs"].size(), 3u);
   EXPECT_DOUBLE_EQ(j["summary"][0]["mpjpe_mm"].get<double>(), 60.0);
   EXPECT_TRUE(j["summary"][0]["regime_mpjpe_mm"]["lerp"].is_null());
+}
+
+// The same weights differ by nothing; weights with rnn7's output bias nudged (every predicted
+// rotation moves) differ by what an independent computation of the angles and distances gives,
+// and the summary is the mean over clips with the worst clip kept.
+TEST(Suite, ComparedWeightsDifferByTheirOutputs) {
+  const auto clips = three_clips();
+  io::TensorMap tensors = io::read_torch_state_dict(std::string(ROBUSTCAP_TEST_DATA_DIR) + "/reference/w64/weights.pt");
+  for (float& b : tensors.at("rnn7.linear2.bias").values) b += 0.02f;
+  const fusion::MethodWeights nudged = fusion::MethodWeights::from_tensors(tensors, "nudged");
+  SuiteOptions options;
+  options.vision = {"light"};
+  options.compare = {{"same", weights()}, {"nudged", nudged}};
+  const SuiteResults r = run_suite(weights(), body(), clips, options);
+  ASSERT_EQ(r.runs.size(), 6u);
+  for (const SuiteRun& run : r.runs) {
+    SCOPED_TRACE(run.clip + "/" + run.condition);
+    ASSERT_EQ(run.differences.size(), 2u);
+    EXPECT_EQ(run.differences[0].name, "same");
+    EXPECT_EQ(run.differences[0].joint_angle_deg, 0.0);
+    EXPECT_EQ(run.differences[0].max_root_cm, 0.0);
+    EXPECT_GT(run.differences[1].joint_angle_deg, 0.01);
+    EXPECT_GE(run.differences[1].max_joint_angle_deg, run.differences[1].joint_angle_deg);
+  }
+  // Independently: the light run of walk_b, repeated with each weights through the public runner.
+  const SuiteRun& light_b = find(r, "walk_b", "light");
+  SuiteOptions single = options;
+  single.compare.clear();
+  const SuiteClip one[] = {clips[1]};
+  single.imu_only = false;
+  const SuiteResults main_run = run_suite(weights(), body(), one, single);
+  const SuiteResults nudged_run = run_suite(nudged, body(), one, single);
+  EXPECT_EQ(main_run.runs[0].mpjpe_mm, light_b.mpjpe_mm);  // the main run is unchanged by comparing
+  EXPECT_NE(nudged_run.runs[0].mpjpe_mm, light_b.mpjpe_mm);
+
+  const std::vector<DifferenceSummary> summary = summarize_differences(r);
+  // Per name: 2 groups x 2 conditions, then 2 "mean" rows.
+  ASSERT_EQ(summary.size(), 12u);
+  for (const DifferenceSummary& s : summary) {
+    if (s.group != "lab 1" || s.condition != "light" || s.name != "nudged") continue;
+    const double a = find(r, "walk_a", "light").differences[1].joint_angle_deg;
+    const double b = light_b.differences[1].joint_angle_deg;
+    EXPECT_EQ(s.clips, 2);
+    EXPECT_NEAR(s.joint_angle_deg, (a + b) / 2, 1e-12);
+    EXPECT_EQ(s.worst_clip_joint_angle_deg, std::max(a, b));
+  }
+  const nlohmann::json j = suite_to_json(r, summarize_suite(r));
+  EXPECT_EQ(j["differences"].size(), summary.size());
+  EXPECT_EQ(j["runs"][0]["differences"].size(), 2u);
+  const std::string table = format_difference_tables(summary, true);
+  EXPECT_NE(table.find("**nudged against the main weights"), std::string::npos) << table;
+}
+
+// The angle reported for a known small rotation is that rotation's angle, resolved far below the
+// hundredths of a degree the fast paths are judged by (acos of a float trace could not), and the
+// root distance is the offset given.
+TEST(Suite, DifferenceOfKnownRotationsAndOffsets) {
+  fusion::SequenceResult a, b;
+  a.frames = b.frames = 2;
+  const double angles_rad[] = {1e-5, 2e-3};
+  for (int t = 0; t < 2; ++t) {
+    for (int j = 0; j < 24; ++j) {
+      const math::Mat3f base = Eigen::AngleAxisf(0.3f * j + t, Eigen::Vector3f(1, 2, 3).normalized()).toRotationMatrix();
+      a.pose.push_back(base);
+      b.pose.push_back(base * Eigen::AngleAxisd(angles_rad[t], Eigen::Vector3d::UnitY()).toRotationMatrix().cast<float>());
+    }
+    a.p_camera_root.push_back(math::Vec3f(0.1f, 1.0f, 3.0f));
+    b.p_camera_root.push_back(math::Vec3f(0.1f, 1.0f, 3.0f + 0.01f * (t + 1)));
+  }
+  const OutputDifference d = difference_between("x", a, b);
+  const double deg = 180.0 / M_PI;
+  EXPECT_NEAR(d.joint_angle_deg, 0.5 * (angles_rad[0] + angles_rad[1]) * deg, 2e-5);
+  EXPECT_NEAR(d.max_joint_angle_deg, angles_rad[1] * deg, 2e-5);
+  EXPECT_NEAR(d.root_cm, 1.5, 1e-4);
+  EXPECT_NEAR(d.max_root_cm, 2.0, 1e-4);
+  EXPECT_EQ(difference_between("x", a, a).joint_angle_deg, 0.0);
 }
 
 TEST(Suite, RefusesShortClipsAndUnknownPresets) {

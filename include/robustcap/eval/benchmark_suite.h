@@ -40,6 +40,14 @@ struct SuiteClip {
   motion::Motion motion;
 };
 
+// Other weights whose output the suite compares with the main weights' on every online run: the
+// same networks at another precision (fusion::MethodWeights::with_precision), to measure what a
+// fast path changes. `name` labels the rows ("bf16", "int8").
+struct ComparedWeights {
+  std::string name;
+  fusion::MethodWeights weights;
+};
+
 struct SuiteOptions {
   std::uint64_t seed = 2023;                              // with the clip name, seeds every draw
   std::vector<std::string> vision = {"none", "light", "heavy"};  // fusion runs, by vision preset
@@ -56,6 +64,9 @@ struct SuiteOptions {
   bool refine_original_too = false;
   const refine::PosePrior* prior = nullptr;
   refine::RefineOptions refine_options;
+  // Each online run (imu_only and the presets, not the refined ones) is repeated with these weights
+  // on the same sensors; SuiteRun::differences keeps how far each output is from the main one.
+  std::vector<ComparedWeights> compare;
   // Throws robustcap::Error(kValue) for an unknown preset, no run at all or threads < 0.
   void validate() const;
 };
@@ -64,6 +75,20 @@ inline constexpr const char* kImuOnlyCondition = "imu_only";
 inline constexpr const char* kRefineSuffix = "+refine";
 inline constexpr const char* kRefineOriginalSuffix = "+refine-original";
 inline constexpr int kMinSuiteFrames = 20;  // a third of a second at 60 fps (the presets squeeze into it)
+
+// How far another run's output is from the main run's on the same sensors (SuiteOptions::compare).
+struct OutputDifference {
+  std::string name;             // ComparedWeights::name
+  double joint_angle_deg = 0;   // mean over frames and the 24 joints of the angle between local rotations
+  double max_joint_angle_deg = 0;  // the largest single joint-frame angle
+  double root_cm = 0;           // mean distance between the root positions
+  double max_root_cm = 0;
+};
+
+// The difference of `other` to `main` (same frame count): angles of main^T other per joint and
+// frame, computed in double from the axis and trace parts (exact near zero), and root distances.
+OutputDifference difference_between(const std::string& name, const fusion::SequenceResult& main,
+                                    const fusion::SequenceResult& other);
 
 // One estimator run on one clip.
 struct SuiteRun {
@@ -84,6 +109,7 @@ struct SuiteRun {
   // By fusion::ConfidenceRegime (low, lerp, high): frames and the sum of their per-frame MPJPE (mm).
   std::array<int, fusion::kNumConfidenceRegimes> regime_frames{};
   std::array<double, fusion::kNumConfidenceRegimes> regime_mpjpe_sum_mm{};
+  std::vector<OutputDifference> differences;  // one per SuiteOptions::compare entry (online runs)
 };
 
 struct SuiteResults {
@@ -119,10 +145,24 @@ SuiteResults run_suite(const fusion::MethodWeights& weights, const body::BodyMod
 // One row per (group, condition), then the "mean" rows over groups.
 std::vector<SuiteSummary> summarize_suite(const SuiteResults& results);
 
+// Per group, condition and compared weights: the mean over clips of each clip's mean difference,
+// and the worst clip's mean; then "mean" rows over the groups (of the group means; worst of all).
+struct DifferenceSummary {
+  std::string group;
+  std::string condition;
+  std::string name;
+  int clips = 0;
+  double joint_angle_deg = 0, worst_clip_joint_angle_deg = 0, max_joint_angle_deg = 0;
+  double root_cm = 0, worst_clip_root_cm = 0, max_root_cm = 0;
+};
+std::vector<DifferenceSummary> summarize_differences(const SuiteResults& results);
+std::string format_difference_tables(std::span<const DifferenceSummary> summary, bool markdown);
+
 // The tables as text: one per group plus the mean, rows = conditions. `markdown` gives GitHub
 // tables (for the model card), else aligned columns for a terminal.
 std::string format_suite_tables(std::span<const SuiteSummary> summary, bool markdown);
 // {"groups": [...], "conditions": [...], "summary": [...], "runs": [...]}, units in the key names.
+// With differences, "differences" (the DifferenceSummary rows) and each run's "differences".
 nlohmann::json suite_to_json(const SuiteResults& results, std::span<const SuiteSummary> summary);
 
 }  // namespace robustcap::eval

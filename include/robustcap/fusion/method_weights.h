@@ -13,6 +13,8 @@
 #include <string_view>
 
 #include "robustcap/io/tensor.h"
+#include "robustcap/io/tensor_view.h"
+#include "robustcap/nn/precision.h"
 #include "robustcap/nn/recurrent_net.h"
 
 namespace robustcap::fusion {
@@ -45,12 +47,23 @@ class MethodWeights {
   // rnn.weight_hh_l0) and throws robustcap::Error(kShape or kMissing) listing EVERY missing,
   // extra or misshaped tensor in one message, prefixed by `source` (the file name).
   static MethodWeights from_tensors(const io::TensorMap& tensors, std::string_view source = "weights");
+  // The same from views of the tensors where they lie (io::map_safetensors, io::map_torch_state_dict):
+  // each network packs its weights straight from the views, the six networks on as many threads as
+  // the machine has cores (at most six), and each tensor's bytes are released once packed, so a
+  // load holds about one copy of the weights.
+  static MethodWeights from_tensors(const io::TensorViewMap& tensors, std::string_view source = "weights");
   // Reads the authors' .pt state dict (taken as the paper's 60 fps and velocity scale 3) or a
   // .safetensors file, chosen by the extension; a .safetensors whose metadata records another frame
-  // rate or velocity scale than the runtime's is refused (check_method_metadata).
+  // rate or velocity scale than the runtime's is refused (check_method_metadata). The file is
+  // mapped and packed in place (from_tensors of views): one copy of the weights, no more.
   static MethodWeights load(const std::filesystem::path& path);
   // Spec §3.5 problems of `tensors` as one line each; empty when the set is valid.
   static std::string check(const io::TensorMap& tensors);
+
+  // The same networks with every step matrix at `precision` (nn::RecurrentNet::with_precision;
+  // quantised here, once, never per frame). kFp32 on fp32 weights gives identical networks.
+  MethodWeights with_precision(nn::Precision precision) const;
+  nn::Precision precision() const noexcept;
 
   const nn::RecurrentNet& net(Net n) const noexcept;
   int width(Net n) const noexcept { return net(n).hidden_size(); }
