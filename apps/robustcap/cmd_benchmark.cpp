@@ -113,11 +113,14 @@ int run_benchmark(const BenchmarkArgs& args) {
   options.validate();
 
   const body::BodyModel body = body::BodyModel::default_body();
-  const fusion::MethodWeights weights = load_weights(weights_path, args.precision);
+  // Every precision is made from the weights as loaded (converting a quantised net again would
+  // lose accuracy twice).
+  const fusion::MethodWeights loaded = fusion::MethodWeights::load(weights_path);
+  const fusion::MethodWeights weights = loaded.with_precision(precision_of(args.precision));
   for (const std::string& name : split_commas(args.compare_precision)) {
     const std::optional<nn::Precision> p = nn::parse_precision(name);
     if (!p) throw Error(ErrorKind::kUsage, "benchmark --compare-precision: expected fp32, bf16 or int8, got '" + name + "'");
-    options.compare.push_back({name + " vs " + args.precision, weights.with_precision(*p)});
+    options.compare.push_back({name + " vs " + args.precision, loaded.with_precision(*p)});
   }
 
   // The clips: every readable file, resampled to 60 fps; unreadable ones are listed and skipped.

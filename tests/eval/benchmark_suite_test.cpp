@@ -220,6 +220,33 @@ TEST(Suite, DifferenceOfKnownRotationsAndOffsets) {
   EXPECT_EQ(difference_between("x", a, a).joint_angle_deg, 0.0);
 }
 
+// The fast paths on the bundled model (trained weights, plausible motion), under failing vision:
+// what bf16 and int8 change stays within bounds twice as loose as the ones docs/performance.md
+// reports for the held-out suite (0.5 and 1.5 degrees, 1 and 3 cm), and bf16 changes less than int8.
+TEST(Suite, FastPathsStayNearFp32OnTheBundledModel) {
+  const fusion::MethodWeights model =
+      fusion::MethodWeights::load(std::string(ROBUSTCAP_SOURCE_DIR) + "/models/default.safetensors");
+  const std::vector<SuiteClip> clips = {walk_clip("walk_long", "g", 600, 15.0f), walk_clip("walk_turn", "g", 300, -40.0f)};
+  SuiteOptions options;
+  options.vision = {"heavy"};
+  options.threads = 2;
+  options.compare = {{"bf16", model.with_precision(nn::Precision::kBf16)},
+                     {"int8", model.with_precision(nn::Precision::kInt8)}};
+  const SuiteResults r = run_suite(model, body(), clips, options);
+  ASSERT_EQ(r.runs.size(), 4u);
+  for (const SuiteRun& run : r.runs) {
+    SCOPED_TRACE(run.clip + "/" + run.condition);
+    const OutputDifference& bf16 = run.differences[0];
+    const OutputDifference& int8 = run.differences[1];
+    EXPECT_GT(bf16.joint_angle_deg, 0.0);  // the weights did change
+    EXPECT_LT(bf16.joint_angle_deg, 1.0);
+    EXPECT_LT(bf16.root_cm, 2.0);
+    EXPECT_LT(int8.joint_angle_deg, 3.0);
+    EXPECT_LT(int8.root_cm, 6.0);
+    EXPECT_LT(bf16.joint_angle_deg, int8.joint_angle_deg);
+  }
+}
+
 TEST(Suite, RefusesShortClipsAndUnknownPresets) {
   std::vector<SuiteClip> clips = {walk_clip("tiny", "g", kMinSuiteFrames - 1, 0.0f)};
   try {
