@@ -17,10 +17,14 @@ class ProgressBar {
 
   // `done` of `total` finished; `extra` is appended ("1234 clips").
   void update(int done, int total, const std::string& extra = {}) {
+    update(total > 0 ? static_cast<double>(done) / total : 1.0, done, total, extra);
+  }
+  // The same with the work's `fraction` given apart from the count (items in progress counted in
+  // part), for the bar and the ETA.
+  void update(double fraction, int done, int total, const std::string& extra) {
     if (!enabled_) return;
     const auto now = Clock::now();
     const bool finished = done >= total;
-    const double fraction = total > 0 ? static_cast<double>(done) / total : 1.0;
     if (tty_) {
       if (!finished && now - last_draw_ < std::chrono::milliseconds(200)) return;
     } else {

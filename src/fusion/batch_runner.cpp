@@ -35,6 +35,7 @@ struct Run {
   int failed = 0;
   std::vector<double> in_flight;  // per worker: its sequences' frames done over their lengths
   std::exception_ptr callback_error;  // the first exception of a failed or progress callback
+  bool reported_all = false;          // the progress of the finished run went out
 
   void report_failure(int index, ErrorKind kind, std::string message) {
     const std::lock_guard lock(mutex);
@@ -52,7 +53,8 @@ struct Run {
   void report_progress(int worker, double worker_in_flight) {
     const std::lock_guard lock(mutex);
     in_flight[static_cast<std::size_t>(worker)] = worker_in_flight;
-    if (!run_options.progress || callback_error) return;
+    if (!run_options.progress || callback_error || reported_all) return;
+    reported_all = finished == sequences.count;
     BatchProgress p;
     p.sequences = sequences.count;
     p.finished = finished;
