@@ -39,6 +39,8 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)
+# CRC-32 of the zip entries the .pt reader uses in place (libzip checks only what it reads itself).
+find_package(ZLIB REQUIRED)
 find_package(Threads REQUIRED)
 
 include(GNUInstallDirs)
@@ -47,7 +49,7 @@ include(RobustcapLayer)
 # Layers, lowest first. A layer links only the layers below it (see docs/architecture.md).
 robustcap_add_layer(base)
 robustcap_add_layer(math DEPS base)
-robustcap_add_layer(io DEPS math PRIVATE_DEPS PkgConfig::LIBZIP)
+robustcap_add_layer(io DEPS math PRIVATE_DEPS PkgConfig::LIBZIP ZLIB::ZLIB)
 robustcap_add_layer(body DEPS io)
 robustcap_add_layer(motion DEPS body)
 robustcap_add_layer(synth DEPS motion)

@@ -53,5 +53,18 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     }
     check(*root, 0);
   });
+  // The in-place state-dict reader (what MethodWeights::load uses): every view holds exactly its
+  // shape's bytes, inside the input or in buffers of the result.
+  robustcap::fuzz::expect_parse_or_error("torch_checkpoint_fuzz", [&] {
+    const MappedTensors file = view_torch_state_dict({data, size}, "fuzz.pt");
+    for (const auto& [name, v] : file.tensors) {
+      if (v.numel() < 0 || v.bytes.size() != static_cast<std::size_t>(v.numel()) * element_size(v.dtype)) {
+        std::fprintf(stderr, "torch_checkpoint_fuzz: view %s: %zu bytes for %lld elements\n", name.c_str(),
+                     v.bytes.size(), static_cast<long long>(v.numel()));
+        std::abort();
+      }
+      (void)v.to_f32();
+    }
+  });
   return 0;
 }

@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include "io/byte_io.h"
+#include "io/mapped_file.h"
 #include "robustcap/base/error.h"
 
 namespace robustcap::io {
@@ -15,10 +16,8 @@ constexpr std::string_view kMetadataKey = "__metadata__";
 // The reference implementation refuses headers above 100 MB; a larger one is a corrupt length.
 constexpr std::uint64_t kMaxHeaderBytes = 100'000'000;
 
-enum class StDType { kF32, kF16, kBF16, kF64 };
-
 struct DTypeInfo {
-  StDType dtype;
+  ViewDType dtype;
   std::size_t element_size;
 };
 
@@ -27,10 +26,10 @@ struct DTypeInfo {
 }
 
 DTypeInfo parse_dtype(const std::string& text, std::string_view name, const std::string& tensor) {
-  if (text == "F32") return {StDType::kF32, 4};
-  if (text == "F16") return {StDType::kF16, 2};
-  if (text == "BF16") return {StDType::kBF16, 2};
-  if (text == "F64") return {StDType::kF64, 8};
+  if (text == "F32") return {ViewDType::kF32, 4};
+  if (text == "F16") return {ViewDType::kF16, 2};
+  if (text == "BF16") return {ViewDType::kBF16, 2};
+  if (text == "F64") return {ViewDType::kF64, 8};
   fail(ErrorKind::kDtype, name, "tensor '" + tensor + "' has unsupported dtype '" + text +
                                     "' (expected F32, F16, BF16 or F64)");
 }
@@ -45,7 +44,7 @@ struct Entry {
 
 }  // namespace
 
-SafetensorsFile parse_safetensors(std::span<const std::uint8_t> bytes, std::string_view name) {
+MappedTensors view_safetensors(std::span<const std::uint8_t> bytes, std::string_view name) {
   if (bytes.size() < 8) {
     fail(ErrorKind::kFormat, name, "truncated: " + std::to_string(bytes.size()) +
                                        " bytes, expected at least the 8-byte header length");
@@ -68,7 +67,8 @@ SafetensorsFile parse_safetensors(std::span<const std::uint8_t> bytes, std::stri
   if (!header.is_object()) fail(ErrorKind::kFormat, name, "header is not a JSON object");
 
   const std::span<const std::uint8_t> buffer = bytes.subspan(8 + static_cast<std::size_t>(header_len));
-  SafetensorsFile file;
+  MappedTensors file;
+  file.name = std::string(name);
   std::vector<Entry> entries;
   for (const auto& [key, value] : header.items()) {
     if (key == kMetadataKey) {
@@ -146,29 +146,40 @@ SafetensorsFile parse_safetensors(std::span<const std::uint8_t> bytes, std::stri
     }
   }
 
-  for (const auto& e : entries) {
-    Tensor t;
-    t.shape = e.shape;
-    const std::size_t n = static_cast<std::size_t>((e.end - e.begin) / e.info.element_size);
-    t.values.resize(n);
-    const std::uint8_t* p = buffer.data() + e.begin;
-    for (std::size_t i = 0; i < n; ++i) {
-      switch (e.info.dtype) {
-        case StDType::kF32: t.values[i] = detail::load_le<float>(p + 4 * i); break;
-        case StDType::kF64: t.values[i] = static_cast<float>(detail::load_le<double>(p + 8 * i)); break;
-        case StDType::kF16: t.values[i] = detail::half_to_float(detail::load_le<std::uint16_t>(p + 2 * i)); break;
-        case StDType::kBF16: t.values[i] = detail::bfloat16_to_float(detail::load_le<std::uint16_t>(p + 2 * i)); break;
-      }
-    }
-    file.tensors.emplace(e.name, std::move(t));
+  for (auto& e : entries) {
+    TensorView v;
+    v.shape = std::move(e.shape);
+    v.dtype = e.info.dtype;
+    v.bytes = buffer.subspan(static_cast<std::size_t>(e.begin), static_cast<std::size_t>(e.end - e.begin));
+    file.tensors.emplace(std::move(e.name), std::move(v));
   }
   return file;
 }
 
-SafetensorsFile read_safetensors(const std::filesystem::path& path) {
-  const auto bytes = detail::read_file_bytes(path);
-  return parse_safetensors(bytes, path.string());
+namespace {
+
+SafetensorsFile copy_out(const MappedTensors& views) {
+  SafetensorsFile file;
+  file.metadata = views.metadata;
+  for (const auto& [tensor_name, v] : views.tensors) file.tensors.emplace(tensor_name, Tensor{v.shape, v.to_f32()});
+  return file;
 }
+
+}  // namespace
+
+SafetensorsFile parse_safetensors(std::span<const std::uint8_t> bytes, std::string_view name) {
+  return copy_out(view_safetensors(bytes, name));
+}
+
+MappedTensors map_safetensors(const std::filesystem::path& path) {
+  auto mapping = std::make_shared<const detail::MappedFile>(path);
+  MappedTensors file = view_safetensors(mapping->bytes(), path.string());
+  for (auto& [tensor_name, v] : file.tensors) v.mapping = mapping.get();
+  file.owner = std::move(mapping);
+  return file;
+}
+
+SafetensorsFile read_safetensors(const std::filesystem::path& path) { return copy_out(map_safetensors(path)); }
 
 void write_safetensors(const std::filesystem::path& path, const TensorMap& tensors,
                        const std::map<std::string, std::string>& metadata) {

@@ -5,10 +5,12 @@
 #include <algorithm>
 #include <cstring>
 #include <map>
+#include <optional>
 #include <set>
 #include <unordered_map>
 
 #include "io/byte_io.h"
+#include "io/mapped_file.h"
 #include "io/pickle.h"
 #include "io/zip_reader.h"
 #include "robustcap/base/error.h"
@@ -59,14 +61,28 @@ struct Storage {
   std::string device;
   std::string entry;
   std::int64_t numel = 0;
-  std::vector<std::uint8_t> bytes;
+  std::vector<std::uint8_t> bytes;     // the entry decompressed, unless it is used in place
+  std::span<const std::uint8_t> data;  // the storage's bytes: `bytes`, or the archive's own
 };
+
+// In place mode: a tensor as a view of its storage's bytes, or of values converted for it.
+struct TensorViewPayload {
+  TensorView view;
+  std::shared_ptr<const Storage> storage;  // keeps `bytes` alive when the view points there
+  std::vector<float> converted;            // strided or non-float tensors, as float32
+};
+
+// How storages and tensors are read: copied into TorchTensor values (the object tree of
+// read_torch_file), or in place (map_torch_state_dict: stored entries used where they lie in the
+// archive, tensors as TensorView payloads).
+enum class Mode { kCopy, kInPlace };
 
 // Holds the archive while unpickling; storages load on first use and are shared by their views.
 class CheckpointReader {
  public:
-  CheckpointReader(std::span<const std::uint8_t> file_bytes, std::string name)
-      : name_(std::move(name)), zip_(file_bytes, name_) {
+  CheckpointReader(std::span<const std::uint8_t> file_bytes, std::string name, Mode mode = Mode::kCopy,
+                   const detail::MappedFile* mapping = nullptr)
+      : name_(std::move(name)), zip_(file_bytes, name_), mode_(mode), mapping_(mapping) {
     std::int64_t pkl = -1;
     for (std::size_t i = 0; i < zip_.entry_count(); ++i) {
       const std::string& entry = zip_.entry_name(i);
@@ -96,15 +112,20 @@ class CheckpointReader {
   }
 
   PyObjectPtr read() {
+    const PickleRef root = unpickle();
+    std::unordered_map<const PickleNode*, PyObjectPtr> done;
+    std::set<const PickleNode*> active;
+    return convert(root, done, active, 0);
+  }
+
+  // The unpickled tree as it is (in place mode: tensors carry TensorViewPayloads).
+  PickleRef unpickle() {
     const auto pickle = zip_.read(pkl_index_);
     detail::PickleHooks hooks;
     hooks.find_class = [this](const std::string& module, const std::string& name) { return find_class(module, name); };
     hooks.persistent_load = [this](const PickleRef& pid) { return persistent_load(pid); };
     hooks.call = [this](const PickleRef& callable, const PickleRef& args) { return call(callable, args); };
-    const PickleRef root = detail::unpickle(pickle, name_ + ": " + zip_.entry_name(pkl_index_), hooks);
-    std::unordered_map<const PickleNode*, PyObjectPtr> done;
-    std::set<const PickleNode*> active;
-    return convert(root, done, active, 0);
+    return detail::unpickle(pickle, name_ + ": " + zip_.entry_name(pkl_index_), hooks);
   }
 
  private:
@@ -153,10 +174,21 @@ class CheckpointReader {
       storage->entry = prefix_ + "data/" + key->text;
       const std::int64_t index = zip_.find(storage->entry);
       if (index < 0) fail(ErrorKind::kMissing, "storage entry '" + storage->entry + "' is missing from the archive");
-      storage->bytes = zip_.read(static_cast<std::size_t>(index));
+      const auto entry_index = static_cast<std::size_t>(index);
+      std::optional<std::span<const std::uint8_t>> in_place;
+      if (mode_ == Mode::kInPlace) in_place = zip_.stored_bytes(entry_index);
+      if (in_place) {
+        // Checked here, once; then its pages leave the resident set until the packing reads them.
+        zip_.check_crc(entry_index, *in_place);
+        storage->data = *in_place;
+        if (mapping_ != nullptr) mapping_->release(*in_place);
+      } else {
+        storage->bytes = zip_.read(entry_index);
+        storage->data = storage->bytes;
+      }
       const std::uint64_t needed = static_cast<std::uint64_t>(storage->numel) * element_size(storage->dtype);
-      if (storage->bytes.size() < needed) {
-        fail(ErrorKind::kFormat, storage->entry + " is " + std::to_string(storage->bytes.size()) + " bytes, expected " +
+      if (storage->data.size() < needed) {
+        fail(ErrorKind::kFormat, storage->entry + " is " + std::to_string(storage->data.size()) + " bytes, expected " +
                                      std::to_string(needed) + " for " + std::to_string(storage->numel) + " elements of " +
                                      type->text);
       }
@@ -206,19 +238,75 @@ class CheckpointReader {
                                    storage.entry + ", which has " + std::to_string(storage.numel));
     }
     const std::size_t es = element_size(t.dtype);
-    t.data.resize(static_cast<std::size_t>(numel) * es);
-    // Gather in row-major order of `size`, whatever the strides (views, transposes, offsets).
+    // Row-major contiguous (what a parameter is): one block of the storage. Size-1 dimensions may
+    // have any stride.
+    bool contiguous = true;
+    std::int64_t expected_stride = 1;
+    for (std::size_t k = size.size(); k-- > 0;) {
+      if (size[k] != 1 && stride[k] != expected_stride) contiguous = false;
+      expected_stride *= size[k];
+    }
+    const std::span<const std::uint8_t> block =
+        contiguous && numel > 0 ? storage.data.subspan(static_cast<std::size_t>(offset) * es, static_cast<std::size_t>(numel) * es)
+                                : std::span<const std::uint8_t>();
+    if (mode_ == Mode::kInPlace) {
+      auto payload = std::make_shared<TensorViewPayload>();
+      payload->view.shape = size;
+      if (const auto view_dtype = float_view_dtype(storage.dtype); view_dtype && (contiguous || numel == 0)) {
+        payload->view.dtype = *view_dtype;
+        payload->view.bytes = block;
+        payload->view.mapping = mapping_ != nullptr && mapping_->contains(block) ? mapping_ : nullptr;
+        payload->storage = std::static_pointer_cast<const Storage>(args[0]->payload);
+      } else {
+        TorchTensor gathered;
+        gathered.dtype = storage.dtype;
+        gathered.shape = size;
+        gather(storage, offset, size, stride, numel, contiguous, block, gathered.data);
+        payload->converted = gathered.to_f32();
+        payload->view.dtype = ViewDType::kF32;
+        payload->view.host_order = true;
+        payload->view.bytes = {reinterpret_cast<const std::uint8_t*>(payload->converted.data()),
+                               payload->converted.size() * sizeof(float)};
+      }
+      node->payload = std::move(payload);
+      return node;
+    }
+    gather(storage, offset, size, stride, numel, contiguous, block, t.data);
+    return node;
+  }
+
+  // Float dtypes a TensorView can hold as they are stored.
+  static std::optional<ViewDType> float_view_dtype(TorchDType dtype) noexcept {
+    switch (dtype) {
+      case TorchDType::kFloat32: return ViewDType::kF32;
+      case TorchDType::kFloat16: return ViewDType::kF16;
+      case TorchDType::kBFloat16: return ViewDType::kBF16;
+      case TorchDType::kFloat64: return ViewDType::kF64;
+      default: return std::nullopt;
+    }
+  }
+
+  // The tensor's elements in row-major order of `size`, whatever the strides (views, transposes,
+  // offsets); `block` is the contiguous case's bytes.
+  static void gather(const Storage& storage, std::int64_t offset, const std::vector<std::int64_t>& size,
+                     const std::vector<std::int64_t>& stride, std::uint64_t numel, bool contiguous,
+                     std::span<const std::uint8_t> block, std::vector<std::uint8_t>& out) {
+    const std::size_t es = element_size(storage.dtype);
+    if (contiguous) {
+      out.assign(block.begin(), block.end());
+      return;
+    }
+    out.resize(static_cast<std::size_t>(numel) * es);
     std::vector<std::int64_t> index(size.size(), 0);
     for (std::uint64_t i = 0; i < numel; ++i) {
       std::int64_t src = offset;
       for (std::size_t k = 0; k < size.size(); ++k) src += index[k] * stride[k];
-      std::memcpy(t.data.data() + i * es, storage.bytes.data() + static_cast<std::size_t>(src) * es, es);
+      std::memcpy(out.data() + i * es, storage.data.data() + static_cast<std::size_t>(src) * es, es);
       for (std::size_t k = size.size(); k-- > 0;) {
         if (++index[k] < size[k]) break;
         index[k] = 0;
       }
     }
-    return node;
   }
 
   PickleRef call(const PickleRef& callable, const PickleRef& args) {
@@ -295,6 +383,8 @@ class CheckpointReader {
 
   std::string name_;
   detail::ZipReader zip_;
+  Mode mode_ = Mode::kCopy;
+  const detail::MappedFile* mapping_ = nullptr;
   std::string prefix_;
   std::size_t pkl_index_ = 0;
   std::map<std::string, std::shared_ptr<Storage>> storages_;
@@ -341,9 +431,13 @@ bool is_zip(std::span<const std::uint8_t> bytes) {
   return bytes.size() >= 4 && bytes[0] == 'P' && bytes[1] == 'K' && (bytes[2] == 3 || bytes[2] == 5);
 }
 
-std::string_view py_type_name(const PyObject& o) {
-  static constexpr std::string_view names[] = {"None", "bool", "int", "float", "str", "list", "tuple", "dict", "tensor"};
-  return names[o.value.index()];
+void check_magic(std::span<const std::uint8_t> bytes, const std::string& name) {
+  if (is_zip(bytes)) return;
+  if (bytes.size() >= 2 && bytes[0] == 0x80) {
+    throw Error(ErrorKind::kUnsupported, name + ": legacy (pre-1.6, non-zip) torch.save format is not supported; "
+                                                "re-save it with torch.save(obj, path) from torch >= 1.6");
+  }
+  throw Error(ErrorKind::kFormat, name + ": not a torch.save zip archive (bad magic)");
 }
 
 }  // namespace
@@ -381,39 +475,72 @@ PyObjectPtr read_torch_file(const std::filesystem::path& path) {
 
 PyObjectPtr parse_torch_file(std::span<const std::uint8_t> bytes, std::string_view name_view) {
   const std::string name(name_view);
-  if (!is_zip(bytes)) {
-    if (bytes.size() >= 2 && bytes[0] == 0x80) {
-      throw Error(ErrorKind::kUnsupported, name + ": legacy (pre-1.6, non-zip) torch.save format is not supported; "
-                                                  "re-save it with torch.save(obj, path) from torch >= 1.6");
-    }
-    throw Error(ErrorKind::kFormat, name + ": not a torch.save zip archive (bad magic)");
-  }
+  check_magic(bytes, name);
   CheckpointReader reader(bytes, name);
   return reader.read();
 }
 
-TensorMap read_torch_state_dict(const std::filesystem::path& path) {
-  const std::string name = path.string();
-  PyObjectPtr root = read_torch_file(path);
-  if (PyObjectPtr nested = root->get("state_dict"); nested && nested->as_dict()) root = nested;
-  const PyDict* dict = root->as_dict();
-  if (dict == nullptr) {
+namespace {
+
+// The state dict of an in place read: root (or root["state_dict"]) as name -> tensor view.
+MappedTensors state_dict_views(CheckpointReader& reader, const std::string& name) {
+  PickleRef root = reader.unpickle();
+  if (root->kind == Kind::kDict) {
+    for (const auto& [k, v] : root->pairs) {
+      if (k->kind == Kind::kString && k->text == "state_dict" && v->kind == Kind::kDict) {
+        root = v;
+        break;
+      }
+    }
+  }
+  if (root->kind != Kind::kDict) {
     throw Error(ErrorKind::kFormat, name + ": expected a state dict (dict of name -> tensor), got a " +
-                                        std::string(py_type_name(*root)));
+                                        std::string(detail::kind_name(root->kind)));
   }
+  MappedTensors out;
+  out.name = name;
+  // The views point into the payloads (converted values, decompressed storages) or the archive.
+  auto payloads = std::make_shared<std::vector<std::shared_ptr<const void>>>();
+  for (const auto& [key, value] : root->pairs) {
+    if (key->kind != Kind::kString) {
+      throw Error(ErrorKind::kFormat, name + ": state dict key is a " + std::string(detail::kind_name(key->kind)) +
+                                          ", expected a string");
+    }
+    if (value->kind != Kind::kTensor || !value->payload) {
+      throw Error(ErrorKind::kFormat, name + ": state dict entry '" + key->text + "' is a " +
+                                          std::string(detail::kind_name(value->kind)) + ", expected a tensor");
+    }
+    out.tensors[key->text] = std::static_pointer_cast<const TensorViewPayload>(value->payload)->view;
+    payloads->push_back(value->payload);
+  }
+  out.owner = std::move(payloads);
+  return out;
+}
+
+}  // namespace
+
+MappedTensors view_torch_state_dict(std::span<const std::uint8_t> bytes, std::string_view name_view) {
+  const std::string name(name_view);
+  check_magic(bytes, name);
+  CheckpointReader reader(bytes, name, Mode::kInPlace);
+  return state_dict_views(reader, name);
+}
+
+MappedTensors map_torch_state_dict(const std::filesystem::path& path) {
+  const std::string name = path.string();
+  auto mapping = std::make_shared<const detail::MappedFile>(path);
+  check_magic(mapping->bytes(), name);
+  CheckpointReader reader(mapping->bytes(), name, Mode::kInPlace, mapping.get());
+  MappedTensors out = state_dict_views(reader, name);
+  // Keep the tree (payloads) and the mapping alive together.
+  out.owner = std::make_shared<std::pair<std::shared_ptr<const void>, std::shared_ptr<const void>>>(out.owner, mapping);
+  return out;
+}
+
+TensorMap read_torch_state_dict(const std::filesystem::path& path) {
+  const MappedTensors views = map_torch_state_dict(path);
   TensorMap out;
-  for (const auto& [key, value] : dict->items) {
-    const std::string* key_text = key->as_string();
-    if (key_text == nullptr) {
-      throw Error(ErrorKind::kFormat, name + ": state dict key is a " + std::string(py_type_name(*key)) + ", expected a string");
-    }
-    const TorchTensor* tensor = value->as_tensor();
-    if (tensor == nullptr) {
-      throw Error(ErrorKind::kFormat, name + ": state dict entry '" + *key_text + "' is a " +
-                                          std::string(py_type_name(*value)) + ", expected a tensor");
-    }
-    out[*key_text] = Tensor{tensor->shape, tensor->to_f32()};
-  }
+  for (const auto& [key, view] : views.tensors) out[key] = Tensor{view.shape, view.to_f32()};
   return out;
 }
 

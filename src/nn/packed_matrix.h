@@ -33,8 +33,11 @@ class PackedMatrix {
   PackedMatrix(const PackedMatrix& other);
   PackedMatrix& operator=(const PackedMatrix& other);
 
-  // Copies a row-major [rows, src_cols] matrix into columns [col_offset, col_offset + src_cols).
-  void set_columns(const float* row_major, int src_cols, int col_offset);
+  // Copies a row-major [rows, src_cols] matrix into columns [col_offset, col_offset + src_cols),
+  // in one pass in storage order. Returns false when a value copied is not finite (it is copied).
+  bool set_columns(const float* row_major, int src_cols, int col_offset);
+  // The same from float32 bytes in the host's order at any alignment (a mapped weight file).
+  bool set_columns_from_bytes(const void* row_major_f32, int src_cols, int col_offset);
 
   int rows() const noexcept { return rows_; }
   int padded_rows() const noexcept { return round_up(rows_, kBlockRows); }

@@ -39,18 +39,18 @@ struct Expected {
 
 class TensorChecker {
  public:
-  TensorChecker(const io::TensorMap& tensors, std::string_view prefix)
+  TensorChecker(const io::TensorViewMap& tensors, std::string_view prefix)
       : tensors_(tensors), prefix_(prefix.empty() ? std::string() : std::string(prefix) + ".") {}
 
   std::string key(const std::string& name) const { return prefix_ + name; }
 
-  const io::Tensor* find(const std::string& name) const {
+  const io::TensorView* find(const std::string& name) const {
     auto it = tensors_.find(key(name));
     return it == tensors_.end() ? nullptr : &it->second;
   }
   // Dimension `axis` of a tensor of rank `rank`, or -1 if absent or of another rank.
   std::int64_t dim(const std::string& name, std::size_t rank, std::size_t axis) const {
-    const io::Tensor* t = find(name);
+    const io::TensorView* t = find(name);
     if (t == nullptr || t->shape.size() != rank || t->shape[axis] <= 0) return -1;
     return t->shape[axis];
   }
@@ -64,10 +64,11 @@ class TensorChecker {
     return names;
   }
 
-  // Checks one expected tensor; returns it if usable.
-  const io::Tensor* check(const Expected& e) {
+  // Checks one expected tensor's name and shape; returns it if usable. The values are checked
+  // (finite) by the packing pass, which reads them anyway.
+  const io::TensorView* check(const Expected& e) {
     expected_.insert(e.name);
-    const io::Tensor* t = find(e.name);
+    const io::TensorView* t = find(e.name);
     const std::string want = shape_string(e.shape);
     if (t == nullptr) {
       missing_ = true;
@@ -82,29 +83,43 @@ class TensorChecker {
       problems_.push_back(key(e.name) + " is " + shape_string(t->shape) + ", expected " + want);
       return nullptr;
     }
-    if (static_cast<std::int64_t>(t->values.size()) != t->numel()) {
-      problems_.push_back(key(e.name) + " holds " + std::to_string(t->values.size()) + " values, expected " +
+    const std::size_t held = t->bytes.size() / io::element_size(t->dtype);
+    if (static_cast<std::int64_t>(held) != t->numel() || t->bytes.size() % io::element_size(t->dtype) != 0) {
+      problems_.push_back(key(e.name) + " holds " + std::to_string(held) + " values, expected " +
                           std::to_string(t->numel()) + " for shape " + shape_string(t->shape));
       return nullptr;
     }
-    for (std::size_t i = 0; i < t->values.size(); ++i) {
-      if (!std::isfinite(t->values[i])) {
-        problems_.push_back(key(e.name) + " has a non-finite value at flat index " + std::to_string(i) +
-                            ", expected finite weights");
-        return nullptr;
-      }
-    }
+    accepted_.emplace_back(t, key(e.name));
     parameters_ += t->numel();
     return t;
   }
 
+  // After the names and shapes: throws listing every problem (non-finite values of the tensors
+  // accepted so far included, found here on this error path only).
   void finish(std::string_view prefix) {
     for (const auto& name : names_under_prefix()) {
       if (!expected_.count(name)) {
-        const io::Tensor& t = tensors_.at(key(name));
+        const io::TensorView& t = tensors_.at(key(name));
         problems_.push_back("unexpected tensor " + key(name) + " " + shape_string(t.shape));
       }
     }
+    if (problems_.empty()) return;
+    for (const auto& [t, name] : accepted_) add_if_non_finite(*t);
+    throw_problems(prefix);
+  }
+
+  // The packing found a non-finite value in `t` (a tensor check() accepted).
+  void add_if_non_finite(const io::TensorView& t) {
+    const std::vector<float> values = t.to_f32();
+    for (std::size_t i = 0; i < values.size(); ++i) {
+      if (!std::isfinite(values[i])) {
+        problems_.push_back(name_of(t) + " has a non-finite value at flat index " + std::to_string(i) +
+                            ", expected finite weights");
+        return;
+      }
+    }
+  }
+  void throw_problems(std::string_view prefix) const {
     if (problems_.empty()) return;
     std::string message = std::string(prefix.empty() ? "recurrent net" : prefix) + ": " +
                           std::to_string(problems_.size()) + (problems_.size() == 1 ? " problem" : " problems") +
@@ -116,9 +131,17 @@ class TensorChecker {
   std::int64_t parameters() const noexcept { return parameters_; }
 
  private:
-  const io::TensorMap& tensors_;
+  std::string name_of(const io::TensorView& t) const {
+    for (const auto& [view, name] : accepted_) {
+      if (view == &t) return name;
+    }
+    return "?";
+  }
+
+  const io::TensorViewMap& tensors_;
   std::string prefix_;
   std::set<std::string> expected_;
+  std::vector<std::pair<const io::TensorView*, std::string>> accepted_;
   std::vector<std::string> problems_;
   bool missing_ = false;
   std::int64_t parameters_ = 0;
@@ -135,13 +158,36 @@ std::optional<int> parse_index(const std::string& name, std::string_view head, s
   return std::stoi(digits);
 }
 
-LinearLayer make_linear(const io::Tensor& weight, const io::Tensor& bias) {
+// Packs a [rows, cols] weight into columns [col_offset, col_offset + cols) of `m` straight from
+// where it lies (a mapped file: one pass, no copy in between), then releases its bytes. Notes a
+// non-finite value in `check`.
+void pack_columns(PackedMatrix& m, const io::TensorView& weight, int col_offset, TensorChecker& check) {
+  const int cols = static_cast<int>(weight.shape[1]);
+  bool finite = true;
+  if (weight.is_host_f32()) {
+    finite = m.set_columns_from_bytes(weight.bytes.data(), cols, col_offset);
+  } else {
+    const std::vector<float> values = weight.to_f32();
+    finite = m.set_columns(values.data(), cols, col_offset);
+  }
+  if (!finite) check.add_if_non_finite(weight);
+  weight.release();
+}
+
+std::vector<float> bias_values(const io::TensorView& bias, TensorChecker& check) {
+  std::vector<float> values = bias.to_f32();
+  if (!std::all_of(values.begin(), values.end(), [](float v) { return std::isfinite(v); })) check.add_if_non_finite(bias);
+  bias.release();
+  return values;
+}
+
+LinearLayer make_linear(const io::TensorView& weight, const io::TensorView& bias, TensorChecker& check) {
   LinearLayer layer;
   layer.out = static_cast<int>(weight.shape[0]);
   layer.in = static_cast<int>(weight.shape[1]);
   layer.weight = PackedMatrix(layer.out, round_up(layer.in, kLanes));
-  layer.weight.set_columns(weight.values.data(), layer.in, 0);
-  layer.bias = bias.values;
+  pack_columns(layer.weight, weight, 0, check);
+  layer.bias = bias_values(bias, check);
   return layer;
 }
 
@@ -239,6 +285,10 @@ std::int8_t* quantised_scratch(const RecurrentNet::Impl& m, RecurrentState& stat
 }  // namespace
 
 RecurrentNet RecurrentNet::from_tensors(const io::TensorMap& tensors, std::string_view prefix) {
+  return from_tensors(io::view_tensors(tensors), prefix);
+}
+
+RecurrentNet RecurrentNet::from_tensors(const io::TensorViewMap& tensors, std::string_view prefix) {
   TensorChecker check(tensors, prefix);
   const auto names = check.names_under_prefix();
 
@@ -260,10 +310,10 @@ RecurrentNet RecurrentNet::from_tensors(const io::TensorMap& tensors, std::strin
   const std::int64_t gates = hidden < 0 ? -1 : 4 * hidden;
 
   auto impl = std::make_shared<Impl>();
-  const io::Tensor* l1w = check.check({"linear1.weight", {hidden, input}});
-  const io::Tensor* l1b = check.check({"linear1.bias", {hidden}});
+  const io::TensorView* l1w = check.check({"linear1.weight", {hidden, input}});
+  const io::TensorView* l1b = check.check({"linear1.bias", {hidden}});
   struct LstmTensors {
-    const io::Tensor *w_ih, *w_hh, *b_ih, *b_hh;
+    const io::TensorView *w_ih, *w_hh, *b_ih, *b_hh;
   };
   std::vector<LstmTensors> lstm_tensors;
   for (int l = 0; l < layers; ++l) {
@@ -272,8 +322,8 @@ RecurrentNet RecurrentNet::from_tensors(const io::TensorMap& tensors, std::strin
                             check.check({"rnn.weight_hh_l" + k, {gates, hidden}}),
                             check.check({"rnn.bias_ih_l" + k, {gates}}), check.check({"rnn.bias_hh_l" + k, {gates}})});
   }
-  const io::Tensor* l2w = check.check({"linear2.weight", {output, hidden}});
-  const io::Tensor* l2b = check.check({"linear2.bias", {output}});
+  const io::TensorView* l2w = check.check({"linear2.weight", {output, hidden}});
+  const io::TensorView* l2b = check.check({"linear2.bias", {output}});
 
   // init_net: Linear layers at the even indices 0, 2, ..., the last one 2 * layers * H wide.
   int init_last = -1;
@@ -282,13 +332,13 @@ RecurrentNet RecurrentNet::from_tensors(const io::TensorMap& tensors, std::strin
       if (auto k = parse_index(name, "init_net.", tail); k && *k % 2 == 0) init_last = std::max(init_last, *k);
     }
   }
-  std::vector<std::pair<const io::Tensor*, const io::Tensor*>> init_tensors;
+  std::vector<std::pair<const io::TensorView*, const io::TensorView*>> init_tensors;
   std::int64_t init_in = -1;
   for (int k = 0; k <= init_last; k += 2) {
     const std::string base = "init_net." + std::to_string(k);
     const std::int64_t out = k == init_last ? (hidden < 0 ? -1 : 2 * layers * hidden) : check.dim(base + ".weight", 2, 0);
-    const io::Tensor* w = check.check({base + ".weight", {out, init_in}});
-    const io::Tensor* b = check.check({base + ".bias", {out}});
+    const io::TensorView* w = check.check({base + ".weight", {out, init_in}});
+    const io::TensorView* b = check.check({base + ".bias", {out}});
     init_tensors.emplace_back(w, b);
     init_in = w ? w->shape[0] : out;
   }
@@ -298,21 +348,23 @@ RecurrentNet RecurrentNet::from_tensors(const io::TensorMap& tensors, std::strin
   impl->input_size = static_cast<int>(input);
   impl->hidden_size = static_cast<int>(hidden);
   impl->output_size = static_cast<int>(output);
-  impl->linear1 = make_linear(*l1w, *l1b);
-  impl->linear2 = make_linear(*l2w, *l2b);
+  impl->linear1 = make_linear(*l1w, *l1b, check);
+  impl->linear2 = make_linear(*l2w, *l2b, check);
   const int h = impl->hidden_size;
   for (const auto& t : lstm_tensors) {
     LstmLayer layer;
     layer.in = static_cast<int>(t.w_ih->shape[1]);
     layer.h_column = round_up(layer.in, kLanes);
     layer.fused = PackedMatrix(4 * h, layer.h_column + round_up(h, kLanes));
-    layer.fused.set_columns(t.w_ih->values.data(), layer.in, 0);
-    layer.fused.set_columns(t.w_hh->values.data(), h, layer.h_column);
-    layer.bias.resize(4 * static_cast<std::size_t>(h));
-    for (std::size_t i = 0; i < layer.bias.size(); ++i) layer.bias[i] = t.b_ih->values[i] + t.b_hh->values[i];
+    pack_columns(layer.fused, *t.w_ih, 0, check);
+    pack_columns(layer.fused, *t.w_hh, layer.h_column, check);
+    layer.bias = bias_values(*t.b_ih, check);
+    const std::vector<float> b_hh = bias_values(*t.b_hh, check);
+    for (std::size_t i = 0; i < layer.bias.size(); ++i) layer.bias[i] += b_hh[i];
     impl->lstm.push_back(std::move(layer));
   }
-  for (const auto& [w, b] : init_tensors) impl->init_net.push_back(make_linear(*w, *b));
+  for (const auto& [w, b] : init_tensors) impl->init_net.push_back(make_linear(*w, *b, check));
+  check.throw_problems(prefix);
 
   impl->parameter_count = check.parameters();
   impl->step_bytes = step_bytes_of(*impl);

@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "robustcap/io/tensor.h"
+#include "robustcap/io/tensor_view.h"
 
 namespace robustcap::io {
 
@@ -64,5 +65,13 @@ PyObjectPtr parse_torch_file(std::span<const std::uint8_t> bytes, std::string_vi
 // A state dict (dict or OrderedDict of name -> tensor; nested {"state_dict": ...} also accepted),
 // every tensor converted to float32.
 TensorMap read_torch_state_dict(const std::filesystem::path& path);
+// The same state dict in place, without copies: the file is mapped read-only and each float32,
+// float16, bfloat16 or float64 tensor stored contiguously in an uncompressed entry (what torch.save
+// writes) is a view of the mapped bytes, once the entry's CRC-32 is checked. Other tensors (in
+// deflated entries, strided, integer or bool) are converted to float32 into buffers the result
+// owns. Same errors as read_torch_state_dict.
+MappedTensors map_torch_state_dict(const std::filesystem::path& path);
+// The same from the bytes of a file, which must outlive the result; `name` is used in messages.
+MappedTensors view_torch_state_dict(std::span<const std::uint8_t> bytes, std::string_view name);
 
 }  // namespace robustcap::io

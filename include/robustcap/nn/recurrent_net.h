@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "robustcap/io/tensor.h"
+#include "robustcap/io/tensor_view.h"
 #include "robustcap/nn/precision.h"
 
 namespace robustcap::nn {
@@ -34,6 +35,9 @@ class RecurrentNet {
   // Throws robustcap::Error listing, in one message, every missing, extra (under the prefix),
   // misshaped or non-finite tensor of this net.
   static RecurrentNet from_tensors(const io::TensorMap& tensors, std::string_view prefix);
+  // The same from views (io::map_safetensors, io::map_torch_state_dict): each weight is packed in
+  // one pass from where it lies, and its bytes are released (TensorView::release) once packed.
+  static RecurrentNet from_tensors(const io::TensorViewMap& tensors, std::string_view prefix);
 
   // This net with the step weights (linear1, the fused LSTM layers, linear2) in `precision`,
   // converted here, once (init_net stays fp32: it runs once per sequence). The result shares no
