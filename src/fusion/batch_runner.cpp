@@ -85,7 +85,7 @@ struct Slot {
 class Worker {
  public:
   Worker(Run& run, int id, int slots)
-      : run_(run), id_(id), batch_(slots), slots_(static_cast<std::size_t>(slots)), streams_(slots_.size()),
+      : run_(run), id_(id), batch_(slots, /*defer_vision_updater=*/true), slots_(static_cast<std::size_t>(slots)), streams_(slots_.size()),
         frames_(slots_.size()), frame_options_(slots_.size()), estimates_(slots_.size()), statuses_(slots_.size()),
         slot_of_(slots_.size()) {}
 

@@ -144,6 +144,7 @@ Estimator& Estimator::operator=(Estimator&&) noexcept = default;
 void Estimator::reset() noexcept {
   State& s = *state_;
   for (auto& n : s.nets) n.reset();
+  s.pending.fill(false);  // they would only have moved states that are reset
   s.has_last_foot_offsets = false;
   s.has_last_tran = false;
   s.floor_len = 0;
@@ -162,6 +163,7 @@ Status Estimator::validate_frame(const SensorFrame& frame, const FrameOptions& f
 
 Status Estimator::step(const SensorFrame& frame, const FrameOptions& fo, Estimate& out) noexcept {
   State& s = *state_;
+  s.run_pending(*weights_);  // the vision updater a batch deferred
   if (Status v = s.begin_frame(*weights_, *body_, options_, camera_gravity_, frame, fo, out); !v.ok()) return v;
   for (int round = 0; round < detail::kFrameRounds; ++round) {
     for (int i = 0; i < kNumNets; ++i) {
@@ -207,6 +209,7 @@ Status EstimatorState::begin_frame(const MethodWeights& weights, const body::Bod
                            "kp2d: expected landmarks spanning a non-empty box for the visual branch, got a "
                            "bbox scale of 0 (all 33 points coincide)");
   const FrameContext& f = frame_context.emplace(FrameContext{weights, body, o, camera_gravity, frame, fo, c, R, R.transpose()});
+  frame_visual = visual;
   estimate = &e;
   e.branches = Branches{};
   e.net_steps.fill(0);
@@ -228,7 +231,17 @@ Status EstimatorState::begin_frame(const MethodWeights& weights, const body::Bod
   return {};
 }
 
+void EstimatorState::run_pending(const MethodWeights& weights) noexcept {
+  for (const Net n : {Net::kRnn6, Net::kRnn4}) {
+    if (!pending[index(n)]) continue;
+    nn::step(weights.net(n), nets[index(n)], std::span<const float>(pending_input[index(n)].data(), net_input_size(n)),
+             std::span<float>(pending_output.data(), net_output_size(n)));
+    pending[index(n)] = false;
+  }
+}
+
 void EstimatorState::end_round(int round) noexcept {
+  if (!frame_context) return;  // finished early: the updater's steps are pending
   const FrameContext& f = *frame_context;
   Estimate& e = *estimate;
   switch (round) {
@@ -258,6 +271,17 @@ void EstimatorState::end_round(int round) noexcept {
       if (ran(Net::kRnn6, e)) read_visual_root(e);
       calls.fill(false);
       root_and_updater(f, e);
+      if (defer_vision_updater && (wanted(Net::kRnn6) || wanted(Net::kRnn4))) {
+        // Counted in this frame's net_steps like the steps they are; run with a later round.
+        for (const Net n : {Net::kRnn6, Net::kRnn4}) {
+          if (!wanted(n)) continue;
+          pending[index(n)] = true;
+          std::copy_n(net_input[index(n)].begin(), net_input_size(n), pending_input[index(n)].begin());
+          ++e.net_steps[index(n)];
+        }
+        calls.fill(false);
+        finish_frame(e);
+      }
       break;
     default:
       // The vision updater: rnn6's output is discarded, rnn4's recorded.

@@ -25,6 +25,10 @@ namespace robustcap::fusion::detail {
 // rnn6's second step (the first frame of a sequence with c > conf_lo). Round 3: the vision updater's
 // rnn6 and rnn4.
 inline constexpr int kFrameRounds = 4;
+// With defer_vision_updater, round 3's two steps are kept pending instead (their outputs feed no
+// output of the frame, only the nets' states and the updater_visual_joints_camera record) and run
+// before the stream's next steps of those nets: with round 0's rnn4 and round 1's rnn6 calls of the
+// next frame when that frame does not step them itself there (it is not visual), else before round 0.
 
 using Landmarks = std::array<std::array<float, 3>, body::kNumLandmarks>;
 inline constexpr int kFloorSamples = 11;  // floor frozen after this many samples
@@ -54,8 +58,14 @@ struct EstimatorState {
   Status begin_frame(const MethodWeights& weights, const body::BodyModel& body, const EstimatorOptions& options,
                      const Vec3f& camera_gravity, const SensorFrame& frame, const FrameOptions& frame_options,
                      Estimate& e) noexcept;
-  // Reads round `round`'s outputs and prepares the next round (after the last, finishes the frame).
+  // Reads round `round`'s outputs and prepares the next round (after the last, finishes the frame;
+  // a frame finished early, its updater deferred, ignores the rounds left).
   void end_round(int round) noexcept;
+  // Whether the frame in progress steps rnn4 in round 0 and rnn6 in round 1 (c > conf_lo or first
+  // frame), so that a pending step of those nets must run before round 0.
+  bool visual_frame() const noexcept { return frame_visual; }
+  // The pending steps one at a time (Estimator::step does this before a frame of its own).
+  void run_pending(const MethodWeights& weights) noexcept;
 
   // The calls of the current round: wanted(n), with input call_input(n) and output call_output(n).
   bool wanted(Net n) const noexcept { return calls[index(n)]; }
@@ -105,8 +115,15 @@ struct EstimatorState {
   std::array<Vec3f, body::kNumLandmarks> cached_landmarks = math::zero_vectors<body::kNumLandmarks>();
   std::array<Vec3f, body::kNumJoints> cached_joints = math::zero_vectors<body::kNumJoints>();
 
+  // The vision updater's steps kept for later (defer_vision_updater), by Net index (rnn4, rnn6 only).
+  bool defer_vision_updater = false;
+  std::array<bool, kNumNets> pending{};
+  std::array<std::array<float, nn::method::kLargestInput>, kNumNets> pending_input{};
+  std::array<float, nn::method::kLargestOutput> pending_output{};  // discarded
+
   // The frame in progress (begin_frame to the last end_round).
   std::optional<FrameContext> frame_context;
+  bool frame_visual = false;
   Estimate* estimate = nullptr;
   std::array<bool, kNumNets> calls{};  // the nets of the current round
   int rnn6_steps_left = 0;             // rnn6 steps on the real data still to run this frame

@@ -1,8 +1,10 @@
 // fusion::EstimatorBatch and the batched runner (run_sequences) against the one-stream path: a
 // lockstep batch of streams of different lengths, first-frame flags and confidence regimes gives
 // every stream exactly the bits Estimator::step gives it alone (every output and intermediate, the
-// branches and network step counts), a rejected frame fails its stream only, the batch step
-// allocates nothing, and the runner's results equal run_sequence's on 1 and 2 threads and any batch.
+// branches and network step counts), with the vision updater run in place or deferred to the next
+// step, and the stream goes on alone or after flush() with the same bits; a rejected frame fails its
+// stream only, the batch step allocates nothing, and the runner's results equal run_sequence's on 1
+// and 2 threads and any batch.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -32,7 +34,8 @@ bool same_bits(const std::vector<T>& a, const std::vector<T>& b) {
 }
 
 // Everything step() writes, compared bit for bit (field by field: Estimate has padding).
-void expect_same_estimate(const Estimate& a, const Estimate& b, const std::string& where) {
+// `updater_record`: also updater_visual_joints_camera (not written when the updater is deferred).
+void expect_same_estimate(const Estimate& a, const Estimate& b, const std::string& where, bool updater_record = true) {
   EXPECT_TRUE(same_bits(a.local_rotations, b.local_rotations)) << where;
   EXPECT_TRUE(same_bits(a.p_camera_root, b.p_camera_root)) << where;
   EXPECT_TRUE(same_bits(a.confidence, b.confidence)) << where;
@@ -58,7 +61,7 @@ void expect_same_estimate(const Estimate& a, const Estimate& b, const std::strin
   EXPECT_TRUE(same_bits(a.root_after_reprojection, b.root_after_reprojection)) << where;
   EXPECT_TRUE(same_bits(a.synthetic_landmarks_camera, b.synthetic_landmarks_camera)) << where;
   EXPECT_TRUE(same_bits(a.synthetic_joints_camera, b.synthetic_joints_camera)) << where;
-  if (a.branches.vision_updater) {
+  if (a.branches.vision_updater && updater_record) {
     EXPECT_TRUE(same_bits(a.updater_visual_joints_camera, b.updater_visual_joints_camera)) << where;
   }
   EXPECT_EQ(a.floor_samples, b.floor_samples) << where;
@@ -159,7 +162,7 @@ SensorFrame frame_of(const SensorRecording& r, int t) {
 // alone; frame 5 of stream 3 is rejected (a confidence out of range) in both.
 void run_lockstep_against_alone(const MethodWeights& weights, const body::BodyModel& body,
                                 const std::vector<SensorRecording>& recs, const EstimatorOptions& options,
-                                int max_streams, const std::string& tag) {
+                                int max_streams, bool defer, const std::string& tag) {
   const std::size_t n = recs.size();
   std::vector<Estimator> batched, alone;
   for (std::size_t k = 0; k < n; ++k) {
@@ -170,7 +173,7 @@ void run_lockstep_against_alone(const MethodWeights& weights, const body::BodyMo
       alone[k].set_gravity(*recs[k].gravity);
     }
   }
-  EstimatorBatch batch(max_streams);
+  EstimatorBatch batch(max_streams, defer);
   std::vector<Estimator*> streams;
   std::vector<SensorFrame> frames;
   std::vector<FrameOptions> frame_options;
@@ -223,7 +226,7 @@ void run_lockstep_against_alone(const MethodWeights& weights, const body::BodyMo
         ++rejected;
         continue;
       }
-      expect_same_estimate(estimates[j], e, where);
+      expect_same_estimate(estimates[j], e, where, !defer);
       ++regimes[e.branches.high ? 2 : e.branches.lerp ? 1 : 0];
       first_frames_low += frame_options[j].first_frame && e.branches.low;
       double_rnn6 += e.net_steps[index(Net::kRnn6)] == 2;
@@ -233,6 +236,31 @@ void run_lockstep_against_alone(const MethodWeights& weights, const body::BodyMo
   }
   EXPECT_EQ(allocations, 0) << tag;
   EXPECT_EQ(rejected, 1) << tag;
+  // Past the last frame (steps may still be pending): one more frame alone, then one in a batch
+  // after flush(), still give the bits of the estimator that never was in a batch.
+  for (std::size_t k = 0; k < n; ++k) {
+    const SensorFrame f = frame_of(recs[k], 0);
+    Estimate a, b;
+    ASSERT_TRUE(batched[k].step(f, FrameOptions{}, a).ok());
+    ASSERT_TRUE(alone[k].step(f, FrameOptions{}, b).ok());
+    expect_same_estimate(a, b, tag + " " + recs[k].source + " alone after the batch");
+  }
+  std::vector<Estimator*> all;
+  for (auto& e : batched) all.push_back(&e);
+  all.resize(std::min<std::size_t>(all.size(), static_cast<std::size_t>(max_streams)));
+  std::vector<SensorFrame> again;
+  for (std::size_t k = 0; k < all.size(); ++k) again.push_back(frame_of(recs[k], 1));
+  std::vector<FrameOptions> none(all.size());
+  batch.step(all, again, none, std::span(estimates.data(), all.size()), std::span(statuses.data(), all.size()));
+  batch.flush(all);
+  for (std::size_t k = 0; k < all.size(); ++k) {
+    const SensorFrame f = frame_of(recs[k], 2);
+    Estimate a, b, c;
+    ASSERT_TRUE(alone[k].step(again[k], FrameOptions{}, c).ok());
+    ASSERT_TRUE(batched[k].step(f, FrameOptions{}, a).ok());
+    ASSERT_TRUE(alone[k].step(f, FrameOptions{}, b).ok());
+    expect_same_estimate(a, b, tag + " " + recs[k].source + " after flush");
+  }
   // The inputs reached every case the batch must gather differently.
   EXPECT_GT(regimes[0], 0) << tag;
   EXPECT_GT(regimes[1], 0) << tag;
@@ -245,11 +273,15 @@ void run_lockstep_against_alone(const MethodWeights& weights, const body::BodyMo
 
 TEST_F(EstimatorBatchTest, LockstepStreamsGetTheBitsOfEachAlone) {
   ASSERT_GE(recs.size(), 10u);
-  run_lockstep_against_alone(weights, body, recs, EstimatorOptions{}, static_cast<int>(recs.size()), "paper options");
   EstimatorOptions reproj;
   reproj.use_reprojection = true;
-  run_lockstep_against_alone(weights, body, recs, reproj, 5, "reprojection, 5 at a time");
-  run_lockstep_against_alone(weights, body, recs, EstimatorOptions::live_values(), 3, "live, 3 at a time");
+  for (const bool defer : {false, true}) {
+    const std::string tag = defer ? "deferred updater, " : "";
+    run_lockstep_against_alone(weights, body, recs, EstimatorOptions{}, static_cast<int>(recs.size()), defer,
+                               tag + "paper options");
+    run_lockstep_against_alone(weights, body, recs, reproj, 5, defer, tag + "reprojection, 5 at a time");
+    run_lockstep_against_alone(weights, body, recs, EstimatorOptions::live_values(), 3, defer, tag + "live, 3 at a time");
+  }
 }
 
 TEST_F(EstimatorBatchTest, MismatchedSpansAndRepeatedStreamsAreRefused) {

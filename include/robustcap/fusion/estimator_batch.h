@@ -23,7 +23,15 @@ class EstimatorBatch {
   // Buffers for up to `max_streams` streams per step (>= 1; larger batches than nn::kMaxStepBatch
   // run each network in passes of that many). Allocates here, never in step(). Throws
   // robustcap::Error(kUsage) when max_streams < 1.
-  explicit EstimatorBatch(int max_streams = nn::kMaxStepBatch);
+  //
+  // defer_vision_updater: the vision updater's rnn6 and rnn4 steps of a frame (step 19, c <=
+  // conf_lo) feed no output of that frame, only the two nets' states, so they may run later: at the
+  // stream's next step, in one pass with the other streams' rnn4 and rnn6 calls of that frame (else
+  // a stream whose next frame is low would need passes of its own over the two largest networks).
+  // Every output of every frame is unchanged; the Estimate's updater_visual_joints_camera is then not
+  // written, and the steps pending after a stream's last frame run at its next step() here or alone,
+  // or at flush(), or are dropped by reset() (they would only move states it resets).
+  explicit EstimatorBatch(int max_streams = nn::kMaxStepBatch, bool defer_vision_updater = false);
 
   int max_streams() const noexcept { return max_streams_; }
 
@@ -37,8 +45,19 @@ class EstimatorBatch {
             std::span<const FrameOptions> frame_options, std::span<Estimate> estimates,
             std::span<Status> statuses) noexcept;
 
+  // Runs the steps deferred for these streams (same preconditions as step(); a stream that fails
+  // them is left as it is).
+  void flush(std::span<Estimator* const> streams) noexcept;
+
  private:
+  // Whether streams[k] may take part (non-null, the weights of streams[0], not an earlier stream).
+  Status check_stream(std::span<Estimator* const> streams, std::size_t k) const noexcept;
+  // One nn::step_batch of network n over the gathered rows; scatters the outputs of the rows that
+  // are this frame's calls (not the deferred ones).
+  void run_rows(const MethodWeights& weights, Net n, std::size_t gathered, std::span<Estimator* const> streams) noexcept;
+
   int max_streams_;
+  bool defer_vision_updater_;
   // Per network: the gathered inputs [max, input_size], outputs [max, output_size], the states and
   // which stream each row belongs to.
   struct NetRows {
@@ -46,6 +65,7 @@ class EstimatorBatch {
     std::vector<float> output;
     std::vector<nn::RecurrentState*> states;
     std::vector<int> stream;
+    std::vector<char> deferred;  // the row is a deferred updater step (output discarded)
   };
   std::vector<NetRows> rows_;  // by Net index
   std::vector<char> active_;   // streams whose frame is in progress
