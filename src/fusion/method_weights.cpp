@@ -147,7 +147,7 @@ std::string check_names_and_shapes(const Map& tensors) {
 // Builds the six nets, on up to `threads` threads (the nets are independent; each packs its own
 // tensors). The largest nets go first so the threads finish together. An error of a net is
 // rethrown after all threads end, the first net's in kNets order, as a sequential build would.
-std::vector<nn::RecurrentNet> build_nets(const io::TensorViewMap& tensors, unsigned threads) {
+std::vector<nn::RecurrentNet> build_nets(const io::TensorViewMap& tensors, std::string_view source, unsigned threads) {
   std::array<std::optional<nn::RecurrentNet>, kNumNets> nets;
   std::array<std::exception_ptr, kNumNets> errors;
   std::array<int, kNumNets> order{};
@@ -164,6 +164,9 @@ std::vector<nn::RecurrentNet> build_nets(const io::TensorViewMap& tensors, unsig
       const int i = order[k];
       try {
         nets[i] = nn::RecurrentNet::from_tensors(tensors, net_name(kNets[i]));
+      } catch (const Error& e) {
+        // The net's message names the net and tensor; the file comes first, as in every load error.
+        errors[i] = std::make_exception_ptr(Error(e.kind(), std::string(source) + ": " + e.what()));
       } catch (...) {
         errors[i] = std::current_exception();
       }
@@ -198,7 +201,7 @@ MethodWeights MethodWeights::from_tensors(const io::TensorViewMap& tensors, std:
   }
   auto impl = std::make_shared<Impl>();
   impl->source = std::string(source);
-  impl->nets = build_nets(tensors, std::max(1u, std::thread::hardware_concurrency()));
+  impl->nets = build_nets(tensors, source, std::max(1u, std::thread::hardware_concurrency()));
   MethodWeights w;
   w.impl_ = std::move(impl);
   return w;
