@@ -40,6 +40,8 @@ struct EvalArgs {
   bool no_translation = false;
   bool refine = false;
   RefineArgs refine_args;
+  int threads = 0;
+  int batch = nn::kMaxStepBatch;
 };
 
 // A float32 [T, dims...] array by name, any numeric dtype accepted and converted.
@@ -203,6 +205,8 @@ int run(const EvalArgs& args) {
       throw Error(ErrorKind::kUsage, "--dataset needs --data DIR (holding test.pt, or test_occ.pt for 3dpw-occ) and --weights W");
     eval::DatasetOptions options;
     options.dataset = eval::parse_dataset_name(args.dataset);
+    options.threads = args.threads;
+    options.batch = args.batch;
     std::optional<refine::PosePrior> prior;
     if (args.refine) {
       options.refine = refine_options(args.refine_args);
@@ -269,6 +273,13 @@ const CommandRegistration registration("eval", 40, [](CLI::App& app) -> RunFunct
                "With --dataset: also run the offline refinement (spec 8, the authors' run_smplify=True) after the online "
                "pass, with each view's K; a second table, the refined skeleton and error curve in --report");
   add_refine_options(app, args->refine_args, /*with_K=*/false);
+  app.add_option("--threads", args->threads,
+                 "With --dataset: worker threads of the online pass, each stepping its own batch of entries (default: "
+                 "all cores; the figures do not depend on it)")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--batch", args->batch, "With --dataset: entries stepped in lockstep per thread")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
   return [args] { return run(*args); };
 });
 

@@ -7,6 +7,7 @@
 
 #include "robustcap/base/error.h"
 #include "robustcap/eval/test_set.h"
+#include "robustcap/fusion/batch_runner.h"
 #include "robustcap/fusion/estimator.h"
 #include "robustcap/fusion/method_weights.h"
 #include "robustcap/fusion/sequence_runner.h"
@@ -139,6 +140,8 @@ fs::path test_set_path(const fs::path& data_dir, Dataset dataset) {
 void DatasetOptions::validate() const {
   if (max_entries < 0)
     throw Error(ErrorKind::kValue, "dataset options: max_entries is " + std::to_string(max_entries) + ", expected >= 0");
+  if (threads < 0) throw Error(ErrorKind::kValue, "dataset options: threads is " + std::to_string(threads) + ", expected >= 0");
+  if (batch < 1) throw Error(ErrorKind::kValue, "dataset options: batch is " + std::to_string(batch) + ", expected >= 1");
   if (refine && !prior) throw Error(ErrorKind::kValue, "dataset options: refine is set, expected a pose prior, got none");
   if (refine) refine->validate();
 }
@@ -158,7 +161,6 @@ DatasetRun run_dataset_protocol(const fs::path& data_dir, const fs::path& weight
   const fusion::MethodWeights weights = fusion::MethodWeights::load(weights_path);
   fusion::EstimatorOptions estimator_options;
   estimator_options.use_flat_floor = protocol.use_flat_floor;
-  fusion::Estimator estimator(weights, model.body(), estimator_options);
 
   DatasetRun run;
   run.notes.push_back("dataset " + std::string(to_string(options.dataset)) +
@@ -171,7 +173,7 @@ DatasetRun run_dataset_protocol(const fs::path& data_dir, const fs::path& weight
   run.notes.push_back(protocol_note(options.dataset));
 
   std::map<std::string, int> excluded_by;
-  int evaluated = 0;
+  std::vector<std::size_t> chosen;  // the entries evaluated, in file order
   for (std::size_t k = 0; k < set.entries().size(); ++k) {
     const TestEntryInfo& info = set.entries()[k];
     if (info.excluded()) {
@@ -179,12 +181,36 @@ DatasetRun run_dataset_protocol(const fs::path& data_dir, const fs::path& weight
       ++excluded_by[info.excluded_by.substr(0, info.excluded_by.find(" ("))];
       continue;
     }
-    if (options.max_entries > 0 && evaluated >= options.max_entries) break;
-    ++evaluated;
-    const TestEntry e = set.load(k);
-    const fusion::SensorRecording recording = to_recording(e, info, set.source(), protocol);
-    fusion::SequenceResult online;
-    fusion::run_sequence(estimator, recording, online);
+    if (options.max_entries > 0 && static_cast<int>(chosen.size()) >= options.max_entries) break;
+    chosen.push_back(k);
+  }
+
+  // The online pass over every chosen entry in lockstep batches; then each is evaluated in order.
+  std::vector<fusion::SequenceResult> online_results(chosen.size());
+  std::optional<fusion::SequenceFailure> first_failure;
+  fusion::BatchSequences sequences;
+  sequences.count = static_cast<int>(chosen.size());
+  sequences.load = [&](int i) {
+    const std::size_t k = chosen[static_cast<std::size_t>(i)];
+    return to_recording(set.load(k), set.entries()[k], set.source(), protocol);
+  };
+  sequences.done = [&](int i, fusion::SequenceResult& result) {
+    online_results[static_cast<std::size_t>(i)] = std::move(result);
+  };
+  sequences.failed = [&](const fusion::SequenceFailure& f) {
+    if (!first_failure || f.index < first_failure->index) first_failure = f;
+  };
+  fusion::BatchRunOptions batch_options;
+  batch_options.threads = options.threads;
+  batch_options.batch = options.batch;
+  fusion::run_sequences(weights, model.body(), estimator_options, sequences, batch_options);
+  // The first entry in file order that failed, as the one-at-a-time run would have stopped at it.
+  if (first_failure) throw Error(first_failure->kind, first_failure->message);
+
+  for (std::size_t i = 0; i < chosen.size(); ++i) {
+    const TestEntryInfo& info = set.entries()[chosen[i]];
+    const TestEntry e = set.load(chosen[i]);
+    const fusion::SequenceResult& online = online_results[i];
     SequenceReport report;
     report.name = info.name;
     report.confidence = online.confidence;
@@ -198,6 +224,7 @@ DatasetRun run_dataset_protocol(const fs::path& data_dir, const fs::path& weight
     report.predicted_joints = posed_joints(model.body(), predicted);
     report.true_joints = posed_joints(model.body(), truth);
     if (options.refine) {
+      const fusion::SensorRecording recording = to_recording(e, info, set.source(), protocol);
       const refine::RefineInputs inputs = refine::inputs_of(recording, e.K.cast<double>(), set.source() + ": " + info.name);
       const fusion::SequenceResult refined = refine::refine_sequence(model.body(), *options.prior, inputs, online, *options.refine);
       const MotionView refined_view{refined.pose, refined.p_camera_root, info.frames};

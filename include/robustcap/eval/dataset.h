@@ -18,6 +18,7 @@
 
 #include "robustcap/eval/metrics.h"
 #include "robustcap/eval/report.h"
+#include "robustcap/nn/recurrent_net.h"
 #include "robustcap/refine/pose_prior.h"
 #include "robustcap/refine/refinement.h"
 
@@ -75,11 +76,16 @@ std::filesystem::path test_set_path(const std::filesystem::path& data_dir, Datas
 struct DatasetOptions {
   Dataset dataset = Dataset::kAist;  // which protocol (first frame, floor, gravity, exclusions)
   int max_entries = 0;               // evaluate at most this many (sequence, view) entries (0 = all)
+  // The online pass runs the entries in lockstep batches (fusion::run_sequences): worker threads
+  // (0: one per hardware thread) and entries per batch. The figures do not depend on either.
+  int threads = 0;
+  int batch = nn::kMaxStepBatch;
   // The offline refinement after the online pass (the authors' `run_smplify=True`), with the view's
   // K: each SequenceReport then carries refined_metrics and refined_joints. `prior` must outlive the run.
   const refine::PosePrior* prior = nullptr;
   std::optional<refine::RefineOptions> refine;
-  // Throws robustcap::Error(kValue) when max_entries < 0, or refine is set without a prior.
+  // Throws robustcap::Error(kValue) when max_entries < 0, threads < 0, batch < 1, or refine is set
+  // without a prior.
   void validate() const;
 };
 
