@@ -249,12 +249,13 @@ void run_lockstep_against_alone(const MethodWeights& weights, const body::BodyMo
   for (auto& e : batched) all.push_back(&e);
   all.resize(std::min<std::size_t>(all.size(), static_cast<std::size_t>(max_streams)));
   std::vector<SensorFrame> again;
-  for (std::size_t k = 0; k < all.size(); ++k) again.push_back(frame_of(recs[k], 1));
+  for (std::size_t k = 0; k < all.size(); ++k) again.push_back(frame_of(recs[k], 1 % recs[k].frames));
   std::vector<FrameOptions> none(all.size());
   batch.step(all, again, none, std::span(estimates.data(), all.size()), std::span(statuses.data(), all.size()));
+  for (std::size_t k = 0; k < all.size(); ++k) ASSERT_TRUE(statuses[k].ok()) << statuses[k].message();
   batch.flush(all);
   for (std::size_t k = 0; k < all.size(); ++k) {
-    const SensorFrame f = frame_of(recs[k], 2);
+    const SensorFrame f = frame_of(recs[k], 2 % recs[k].frames);
     Estimate a, b, c;
     ASSERT_TRUE(alone[k].step(again[k], FrameOptions{}, c).ok());
     ASSERT_TRUE(batched[k].step(f, FrameOptions{}, a).ok());
@@ -282,6 +283,12 @@ TEST_F(EstimatorBatchTest, LockstepStreamsGetTheBitsOfEachAlone) {
     run_lockstep_against_alone(weights, body, recs, reproj, 5, defer, tag + "reprojection, 5 at a time");
     run_lockstep_against_alone(weights, body, recs, EstimatorOptions::live_values(), 3, defer, tag + "live, 3 at a time");
   }
+  // More streams than one nn::step_batch pass takes (kMaxStepBatch): the nets run in passes.
+  std::vector<SensorRecording> many = recs;
+  for (const SensorRecording& r : recs) many.push_back(r);
+  ASSERT_GT(many.size(), static_cast<std::size_t>(nn::kMaxStepBatch));
+  run_lockstep_against_alone(weights, body, many, EstimatorOptions{}, static_cast<int>(many.size()), true,
+                             "deferred updater, " + std::to_string(many.size()) + " streams");
 }
 
 TEST_F(EstimatorBatchTest, MismatchedSpansAndRepeatedStreamsAreRefused) {
