@@ -18,6 +18,7 @@
 #include "robustcap/fusion/batch_runner.h"
 #include "robustcap/fusion/estimator_batch.h"
 #include "robustcap/fusion/sequence_runner.h"
+#include "robustcap/nn/precision.h"
 #include "support/alloc_counter.h"
 
 namespace robustcap::fusion {
@@ -332,6 +333,20 @@ TEST_F(EstimatorBatchTest, RunnerEqualsRunSequenceOnAnyThreadsAndBatch) {
       for (std::size_t k = 0; k < recs.size(); ++k)
         expect_same_result(results[k], alone[k],
                            recs[k].source + " threads " + std::to_string(threads) + " batch " + std::to_string(batch));
+    }
+  }
+}
+
+TEST_F(EstimatorBatchTest, RunnerEqualsRunSequenceAtEveryPrecision) {
+  // The bf16 and int8 nets' step_batch gives the bits of their step(), so batches equal streams alone there too.
+  for (const nn::Precision precision : {nn::Precision::kBf16, nn::Precision::kInt8}) {
+    const MethodWeights converted = weights.with_precision(precision);
+    const std::vector<SequenceResult> results = run_sequences(converted, body, EstimatorOptions{}, recs, run_options(2, 5));
+    for (std::size_t k = 0; k < recs.size(); ++k) {
+      Estimator e(converted, body);
+      SequenceResult alone;
+      run_sequence(e, recs[k], alone);
+      expect_same_result(results[k], alone, recs[k].source + " " + std::string(nn::to_string(precision)));
     }
   }
 }
