@@ -1,5 +1,6 @@
 // Cold start: from nothing to the first estimator step with a paper-width checkpoint (spec §3.5
-// widths, random float32 weights, ~243 MB), from .safetensors and from the authors' .pt format.
+// widths, random float32 weights: 254 MB, of which a step reads 243), from .safetensors and from the
+// authors' .pt format.
 //
 // The checkpoint is written once per run to a temporary folder: the .safetensors by robustcap's
 // writer, the .pt by torch.save itself (bench/write_torch_checkpoint.py, the interpreter CMake
@@ -13,6 +14,9 @@
 //   BM_ColdStart/read_file/<format>: the baseline, the file's bytes read once with read() into a
 //     fresh buffer (page cache warm). first_frame reports x_read = its time over this baseline,
 //     measured again right after its own loop so both see the same machine load.
+// On a VM, memory a process has not touched recently can cost several times more to fault in than
+// memory just freed by another (the host backs it again); the children run back to back, as the
+// read baseline does, so both see the same state.
 //
 //   build/bench/bench_cold_start --benchmark_counters_tabular=true
 #include <benchmark/benchmark.h>
@@ -272,13 +276,13 @@ BENCHMARK_CAPTURE(BM_ReadFile, safetensors, false)->Name("BM_ColdStart/read_file
 BENCHMARK_CAPTURE(BM_FirstFrame, safetensors, false)
     ->Name("BM_ColdStart/first_frame/safetensors")
     ->UseManualTime()
-    ->Iterations(3)
+    ->Iterations(5)
     ->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_ReadFile, pt, true)->Name("BM_ColdStart/read_file/pt")->UseManualTime()->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_FirstFrame, pt, true)
     ->Name("BM_ColdStart/first_frame/pt")
     ->UseManualTime()
-    ->Iterations(3)
+    ->Iterations(5)
     ->Unit(benchmark::kMillisecond);
 
 }  // namespace

@@ -187,6 +187,8 @@ std::optional<std::span<const std::uint8_t>> ZipReader::stored_bytes(std::size_t
   }
   constexpr auto kNeeded = ZIP_STAT_SIZE | ZIP_STAT_COMP_SIZE | ZIP_STAT_COMP_METHOD | ZIP_STAT_CRC;
   if ((st.valid & kNeeded) != kNeeded || st.comp_method != ZIP_CM_STORE || st.comp_size != st.size) return std::nullopt;
+  // An encrypted entry's stored bytes are not its data: read() it (libzip says what is wrong).
+  if ((st.valid & ZIP_STAT_ENCRYPTION_METHOD) == 0 || st.encryption_method != ZIP_EM_NONE) return std::nullopt;
   if (!located_) locate_local_headers();
   const std::uint64_t header = local_header_[index];
   const std::uint64_t size = bytes_.size();
