@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "command_registry.h"
+#include "precision_option.h"
 #include "refine_options.h"
 #include "robustcap/base/error.h"
 #include "robustcap/body/body_model.h"
@@ -35,6 +36,7 @@ struct EvalArgs {
   std::string report;
   std::string svg_dir;
   std::string dataset;
+  std::string precision;
   std::string data;
   std::string weights;
   bool no_translation = false;
@@ -198,6 +200,8 @@ int run(const EvalArgs& args) {
   std::vector<std::string> notes;
   if (args.refine && args.dataset.empty())
     throw Error(ErrorKind::kUsage, "--refine needs --dataset (refine one result with `robustcap refine`)");
+  if (args.precision != "fp32" && args.dataset.empty())
+    throw Error(ErrorKind::kUsage, "--precision needs --dataset (a RESULT file was already computed; give --precision to `run`)");
   if (!args.dataset.empty()) {
     if (!args.input.empty() || !args.truth.empty())
       throw Error(ErrorKind::kUsage, "--dataset runs the estimator itself: give --data and --weights, not RESULT/--truth");
@@ -207,6 +211,7 @@ int run(const EvalArgs& args) {
     options.dataset = eval::parse_dataset_name(args.dataset);
     options.threads = args.threads;
     options.batch = args.batch;
+    options.precision = precision_of(args.precision);
     std::optional<refine::PosePrior> prior;
     if (args.refine) {
       options.refine = refine_options(args.refine_args);
@@ -269,6 +274,7 @@ const CommandRegistration registration("eval", 40, [](CLI::App& app) -> RunFunct
       ->check(CLI::ExistingDirectory);
   app.add_option("--weights", args->weights, "With --dataset: method weights (.pt or .safetensors)")
       ->check(CLI::ExistingFile);
+  add_precision_option(app, args->precision);
   app.add_flag("--refine", args->refine,
                "With --dataset: also run the offline refinement (spec 8, the authors' run_smplify=True) after the online "
                "pass, with each view's K; a second table, the refined skeleton and error curve in --report");

@@ -14,6 +14,7 @@
 #include "command_registry.h"
 #include "default_model.h"
 #include "origin_option.h"
+#include "precision_option.h"
 #include "progress_bar.h"
 #include "refine_options.h"
 #include "robustcap/base/error.h"
@@ -40,6 +41,7 @@ struct RunArgs {
   std::string output;
   std::string bvh;
   std::string origin;
+  std::string precision;
   bool reproj = false;
   bool live = false;
   bool no_floor = false;
@@ -61,7 +63,7 @@ fusion::EstimatorOptions estimator_options(const RunArgs& args) {
 }
 
 // The method weights of both forms, loaded once.
-fusion::MethodWeights load_weights(const RunArgs& args) { return fusion::MethodWeights::load(args.weights); }
+fusion::MethodWeights load_weights(const RunArgs& args) { return cli::load_weights(args.weights, args.precision); }
 
 body::BodyModel load_body(const RunArgs& args) {
   return args.body.empty() ? body::BodyModel::default_body() : body::BodyModel::load_smpl_npz(args.body);
@@ -107,8 +109,9 @@ int run(const RunArgs& args) {
     motion::save_motion(args.bvh, eval::result_to_motion(result, body, frame), body);
   }
   if (!args.quiet)
-    std::printf("run: %d frames -> %s (%.3f ms/frame, weights %s, body %s)\n", T, args.output.c_str(),
-                1e3 * seconds / T, args.weights.c_str(), args.body.empty() ? "built-in" : args.body.c_str());
+    std::printf("run: %d frames -> %s (%.3f ms/frame, weights %s %s, body %s)\n", T, args.output.c_str(),
+                1e3 * seconds / T, args.weights.c_str(), args.precision.c_str(),
+                args.body.empty() ? "built-in" : args.body.c_str());
   if (!args.quiet && args.refine)
     std::printf("run: refined (%.2f ms/frame, IMU term %s)\n%s", 1e3 * report.seconds / std::max(1, T),
                 args.refine_args.original ? "original" : "rotation distance", format_refine_report(report).c_str());
@@ -215,10 +218,10 @@ int run_batch(const RunArgs& args) {
   for (const std::int64_t n : frames) total += n;
   const int written = static_cast<int>(files.size()) - failed;
   if (!args.quiet)
-    std::printf("run: %d files, %lld frames -> %s (%.0f frames/s, %d threads, batch %d, weights %s, body %s)\n", written,
-                static_cast<long long>(total), args.output.c_str(), seconds > 0 ? total / seconds : 0.0,
+    std::printf("run: %d files, %lld frames -> %s (%.0f frames/s, %d threads, batch %d, weights %s %s, body %s)\n",
+                written, static_cast<long long>(total), args.output.c_str(), seconds > 0 ? total / seconds : 0.0,
                 std::min(threads, static_cast<int>(files.size())), args.batch, args.weights.c_str(),
-                args.body.empty() ? "built-in" : args.body.c_str());
+                args.precision.c_str(), args.body.empty() ? "built-in" : args.body.c_str());
   if (failed > 0) {
     std::fprintf(stderr, "run: %d of %zu files skipped (named above); the other %d written to %s\n", failed,
                  files.size(), written, args.output.c_str());
@@ -256,6 +259,7 @@ const CommandRegistration registration("run", 20, [](CLI::App& app) -> RunFuncti
                  "Method weights: the authors' .pt state dict or a .safetensors (import-weights, train); default: the "
                  "bundled model, " + std::string(kDefaultModel))
       ->check(CLI::ExistingFile);
+  add_precision_option(app, args->precision);
   app.add_option("--body", args->body,
                  "SMPL body model converted to .npz (body-default.md section 2); default: the built-in body")
       ->check(CLI::ExistingFile);

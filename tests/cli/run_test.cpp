@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <map>
 #include <string>
 
 #include "robustcap/io/npy.h"
@@ -95,6 +96,31 @@ TEST_F(RunCommandCli, RunReproducesReferenceOnEverySequence) {
     EXPECT_LE(pose, 1e-5) << seq;
     EXPECT_LE(tran, 1e-4) << seq;
   }
+}
+
+// --precision: fp32 is the default (same bytes), bf16 and int8 change the output a little (the
+// reference sequences' random weights), int8 more than bf16, and an unknown precision is refused.
+TEST_F(RunCommandCli, PrecisionSelectsTheWeightsArithmetic) {
+  const fs::path s = sensors("seq_c_long_occlusion");
+  std::map<std::string, std::vector<float>> pose;
+  for (const std::string p : {"", "fp32", "bf16", "int8"}) {
+    const fs::path out = dir_ / ("result_" + (p.empty() ? std::string("default") : p) + ".npz");
+    const Result r = cli(run_args(s, out) + (p.empty() ? "" : " --precision " + p));
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    pose[p] = io::read_npz(out).at("pose").to_f32();
+  }
+  EXPECT_EQ(pose[""], pose["fp32"]);
+  const auto worst = [&](const std::string& p) {
+    double d = 0;
+    for (std::size_t i = 0; i < pose[""].size(); ++i) d = std::max(d, double(std::abs(pose[""][i] - pose[p][i])));
+    return d;
+  };
+  EXPECT_GT(worst("bf16"), 0.0);
+  EXPECT_LT(worst("bf16"), worst("int8"));
+  EXPECT_LT(worst("int8"), 0.5);  // rotation-matrix entries: close, not unrelated
+  const Result bad = cli(run_args(s) + " --precision int4");
+  EXPECT_EQ(bad.exit_code, 2) << bad.err;
+  EXPECT_NE(bad.err.find("int4"), std::string::npos) << bad.err;
 }
 
 TEST_F(RunCommandCli, ImportWeightsThenRunFromSafetensorsIsIdentical) {

@@ -18,6 +18,7 @@
 
 #include "robustcap/eval/metrics.h"
 #include "robustcap/eval/report.h"
+#include "robustcap/nn/precision.h"
 #include "robustcap/nn/recurrent_net.h"
 #include "robustcap/refine/pose_prior.h"
 #include "robustcap/refine/refinement.h"
@@ -80,6 +81,9 @@ struct DatasetOptions {
   // (0: one per hardware thread) and entries per batch. The figures do not depend on either.
   int threads = 0;
   int batch = nn::kMaxStepBatch;
+  // The networks' weights at this precision (fusion::MethodWeights::with_precision); fp32 is the
+  // authors' arithmetic.
+  nn::Precision precision = nn::Precision::kFp32;
   // The offline refinement after the online pass (the authors' `run_smplify=True`), with the view's
   // K: each SequenceReport then carries refined_metrics and refined_joints. `prior` must outlive the run.
   const refine::PosePrior* prior = nullptr;
