@@ -116,11 +116,12 @@ int run_benchmark(const BenchmarkArgs& args) {
   // Every precision is made from the weights as loaded (converting a quantised net again would
   // lose accuracy twice).
   const fusion::MethodWeights loaded = fusion::MethodWeights::load(weights_path);
-  const fusion::MethodWeights weights = loaded.with_precision(precision_of(args.precision));
+  const fusion::MethodWeights weights =
+      loaded.with_precision(nn::parse_precision(args.precision).value_or(loaded.stored_precision()));
   for (const std::string& name : split_commas(args.compare_precision)) {
     const std::optional<nn::Precision> p = nn::parse_precision(name);
     if (!p) throw Error(ErrorKind::kUsage, "benchmark --compare-precision: expected fp32, bf16 or int8, got '" + name + "'");
-    options.compare.push_back({name + " vs " + args.precision, loaded.with_precision(*p)});
+    options.compare.push_back({name + " vs " + precision_name(weights), loaded.with_precision(*p)});
   }
 
   // The clips: every readable file, resampled to 60 fps; unreadable ones are listed and skipped.

@@ -240,7 +240,7 @@ int run_demo(const DemoArgs& args) {
   const std::string what = clip_path.filename().string() + " (" + std::to_string(clip.frames()) +
                            " frames at 60 fps), seed " + std::to_string(args.seed) + ", weights " +
                            weights_path.filename().string() +
-                           (args.precision == "fp32" ? "" : " (" + args.precision + ")");
+                           (weights.precision() == nn::Precision::kFp32 ? "" : " (" + precision_name(weights) + ")");
   bool wrote_report = false;
   if (eval::report_has_three_js()) {
     eval::ReportOptions report_options;

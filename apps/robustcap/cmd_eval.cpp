@@ -200,7 +200,7 @@ int run(const EvalArgs& args) {
   std::vector<std::string> notes;
   if (args.refine && args.dataset.empty())
     throw Error(ErrorKind::kUsage, "--refine needs --dataset (refine one result with `robustcap refine`)");
-  if (args.precision != "fp32" && args.dataset.empty())
+  if (!args.precision.empty() && args.dataset.empty())
     throw Error(ErrorKind::kUsage, "--precision needs --dataset (a RESULT file was already computed; give --precision to `run`)");
   if (!args.dataset.empty()) {
     if (!args.input.empty() || !args.truth.empty())
@@ -211,7 +211,7 @@ int run(const EvalArgs& args) {
     options.dataset = eval::parse_dataset_name(args.dataset);
     options.threads = args.threads;
     options.batch = args.batch;
-    options.precision = precision_of(args.precision);
+    options.precision = nn::parse_precision(args.precision);
     std::optional<refine::PosePrior> prior;
     if (args.refine) {
       options.refine = refine_options(args.refine_args);

@@ -110,7 +110,7 @@ int run(const RunArgs& args) {
   }
   if (!args.quiet)
     std::printf("run: %d frames -> %s (%.3f ms/frame, weights %s %s, body %s)\n", T, args.output.c_str(),
-                1e3 * seconds / T, args.weights.c_str(), args.precision.c_str(),
+                1e3 * seconds / T, args.weights.c_str(), precision_name(weights).c_str(),
                 args.body.empty() ? "built-in" : args.body.c_str());
   if (!args.quiet && args.refine)
     std::printf("run: refined (%.2f ms/frame, IMU term %s)\n%s", 1e3 * report.seconds / std::max(1, T),
@@ -221,7 +221,7 @@ int run_batch(const RunArgs& args) {
     std::printf("run: %d files, %lld frames -> %s (%.0f frames/s, %d threads, batch %d, weights %s %s, body %s)\n",
                 written, static_cast<long long>(total), args.output.c_str(), seconds > 0 ? total / seconds : 0.0,
                 std::min(threads, static_cast<int>(files.size())), args.batch, args.weights.c_str(),
-                args.precision.c_str(), args.body.empty() ? "built-in" : args.body.c_str());
+                precision_name(weights).c_str(), args.body.empty() ? "built-in" : args.body.c_str());
   if (failed > 0) {
     std::fprintf(stderr, "run: %d of %zu files skipped (named above); the other %d written to %s\n", failed,
                  files.size(), written, args.output.c_str());

@@ -13,26 +13,26 @@
 namespace robustcap::cli {
 
 inline void add_precision_option(CLI::App& app, std::string& precision) {
-  precision = "fp32";
+  precision.clear();
   app.add_option("--precision", precision,
                  "Weights of every network step: fp32 = the faithful path (the authors' arithmetic, bit for bit "
                  "the reference); bf16 = weights rounded to bfloat16, fp32 sums (half the memory traffic); int8 = "
-                 "weights quantised per row, activations per step, integer dot products (a quarter). Quantised "
-                 "once at load")
-      ->check(CLI::IsMember({"fp32", "bf16", "int8"}))
-      ->capture_default_str();
+                 "weights quantised per row, activations per step, integer dot products (a quarter). Converted "
+                 "once at load. Default: fp32, or bf16 for a file saved by `import-weights --precision bf16`")
+      ->check(CLI::IsMember({"fp32", "bf16", "int8"}));
 }
 
-// The option's value, already checked by CLI11.
-inline nn::Precision precision_of(const std::string& precision) {
-  return nn::parse_precision(precision).value_or(nn::Precision::kFp32);
-}
-
-// MethodWeights::load, then the networks at `precision` (kept as loaded for fp32).
+// MethodWeights::load, then the networks at `precision` ("" = the precision the file was saved
+// in, fp32 for most files).
 inline fusion::MethodWeights load_weights(const std::filesystem::path& path, const std::string& precision) {
-  const nn::Precision p = precision_of(precision);
-  fusion::MethodWeights weights = fusion::MethodWeights::load(path);
-  return p == nn::Precision::kFp32 ? weights : weights.with_precision(p);
+  const fusion::MethodWeights weights = fusion::MethodWeights::load(path);
+  const nn::Precision p = nn::parse_precision(precision).value_or(weights.stored_precision());
+  return weights.with_precision(p);
+}
+
+// The precision a run with `--precision precision` on `weights` (loaded by load_weights) uses.
+inline std::string precision_name(const fusion::MethodWeights& weights) {
+  return std::string(nn::to_string(weights.precision()));
 }
 
 }  // namespace robustcap::cli

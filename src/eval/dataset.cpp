@@ -158,7 +158,8 @@ DatasetRun run_dataset_protocol(const fs::path& data_dir, const fs::path& weight
   const TestSet set = read_test_set(test_pt, options.dataset, not_aligned);
 
   const DatasetProtocol protocol = protocol_of(options.dataset);
-  const fusion::MethodWeights weights = fusion::MethodWeights::load(weights_path).with_precision(options.precision);
+  const fusion::MethodWeights loaded = fusion::MethodWeights::load(weights_path);
+  const fusion::MethodWeights weights = loaded.with_precision(options.precision.value_or(loaded.stored_precision()));
   fusion::EstimatorOptions estimator_options;
   estimator_options.use_flat_floor = protocol.use_flat_floor;
 

@@ -108,6 +108,7 @@ int net_output_size(Net n) noexcept {
 struct MethodWeights::Impl {
   std::string source;
   std::vector<nn::RecurrentNet> nets;
+  nn::Precision stored = nn::Precision::kFp32;
 };
 
 namespace {
@@ -252,7 +253,19 @@ MethodWeights MethodWeights::load(const std::filesystem::path& path) {
   if (ext == ".safetensors") {
     const io::MappedTensors file = io::map_safetensors(path);
     check_method_metadata(file.metadata, path.string());
-    return from_tensors(file.tensors, path.string());
+    nn::Precision stored = nn::Precision::kFp32;
+    if (const auto it = file.metadata.find(std::string(kPrecisionMetadataKey)); it != file.metadata.end()) {
+      const std::optional<nn::Precision> p = nn::parse_precision(it->second);
+      if (!p || *p == nn::Precision::kInt8)
+        throw Error(ErrorKind::kValue, path.string() + ": metadata " + std::string(kPrecisionMetadataKey) + " is '" +
+                                           it->second + "', expected fp32 or bf16");
+      stored = *p;
+    }
+    MethodWeights w = from_tensors(file.tensors, path.string());
+    auto impl = std::make_shared<Impl>(*w.impl_);  // the nets are shared, not copied
+    impl->stored = stored;
+    w.impl_ = std::move(impl);
+    return w;
   }
   throw Error(ErrorKind::kUnsupported,
               path.string() + ": expected a weights file ending in .pt, .pth or .safetensors, got '" + ext + "'");
@@ -263,12 +276,15 @@ MethodWeights MethodWeights::with_precision(nn::Precision precision) const {
   impl->source = impl_->source;
   impl->nets.reserve(kNumNets);
   for (const nn::RecurrentNet& n : impl_->nets) impl->nets.push_back(n.with_precision(precision));
+  impl->stored = impl_->stored;
   MethodWeights w;
   w.impl_ = std::move(impl);
   return w;
 }
 
 nn::Precision MethodWeights::precision() const noexcept { return impl_->nets.front().precision(); }
+
+nn::Precision MethodWeights::stored_precision() const noexcept { return impl_->stored; }
 
 const nn::RecurrentNet& MethodWeights::net(Net n) const noexcept { return impl_->nets[index(n)]; }
 

@@ -38,6 +38,15 @@ inline float bfloat16_to_float(std::uint16_t bits) noexcept {
   return value;
 }
 
+// float to the nearest bfloat16 (ties to even; a NaN stays a quiet NaN).
+inline std::uint16_t float_to_bfloat16(float value) noexcept {
+  std::uint32_t word;
+  std::memcpy(&word, &value, sizeof(word));
+  if ((word & 0x7fffffffu) > 0x7f800000u) return static_cast<std::uint16_t>((word >> 16) | 0x0040u);
+  word += 0x7fffu + ((word >> 16) & 1u);
+  return static_cast<std::uint16_t>(word >> 16);
+}
+
 // UTF-8 -> code points; throws kValue naming `what` on malformed input.
 std::u32string utf8_to_code_points(std::string_view utf8, std::string_view what);
 // Code points -> UTF-8; throws kValue naming `what` for values beyond U+10FFFF or surrogates.

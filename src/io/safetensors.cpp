@@ -182,7 +182,10 @@ MappedTensors map_safetensors(const std::filesystem::path& path) {
 SafetensorsFile read_safetensors(const std::filesystem::path& path) { return copy_out(map_safetensors(path)); }
 
 void write_safetensors(const std::filesystem::path& path, const TensorMap& tensors,
-                       const std::map<std::string, std::string>& metadata) {
+                       const std::map<std::string, std::string>& metadata, const std::set<std::string>& bf16_tensors) {
+  for (const std::string& name : bf16_tensors) {
+    if (!tensors.count(name)) throw Error(ErrorKind::kValue, path.string() + ": no tensor '" + name + "' to store as BF16");
+  }
   // nlohmann::ordered_json keeps the tensors in TensorMap (sorted) order, which is also data order.
   nlohmann::ordered_json header = nlohmann::ordered_json::object();
   if (!metadata.empty()) {
@@ -203,8 +206,9 @@ void write_safetensors(const std::filesystem::path& path, const TensorMap& tenso
                                          " needs " + std::to_string(tensor.numel()) + " values, got " +
                                          std::to_string(tensor.values.size()));
     }
-    const std::uint64_t bytes = tensor.values.size() * sizeof(float);
-    header[tensor_name] = {{"dtype", "F32"}, {"shape", tensor.shape}, {"data_offsets", {offset, offset + bytes}}};
+    const bool bf16 = bf16_tensors.count(tensor_name) > 0;
+    const std::uint64_t bytes = tensor.values.size() * (bf16 ? sizeof(std::uint16_t) : sizeof(float));
+    header[tensor_name] = {{"dtype", bf16 ? "BF16" : "F32"}, {"shape", tensor.shape}, {"data_offsets", {offset, offset + bytes}}};
     offset += bytes;
   }
   std::string text = header.dump();
@@ -218,6 +222,14 @@ void write_safetensors(const std::filesystem::path& path, const TensorMap& tenso
   std::uint8_t* cursor = out.data() + 8 + text.size();
   for (const auto& [tensor_name, tensor] : tensors) {
     if (tensor.values.empty()) continue;
+    if (bf16_tensors.count(tensor_name)) {
+      for (const float v : tensor.values) {
+        const std::uint16_t bits = detail::float_to_bfloat16(v);
+        std::memcpy(cursor, &bits, sizeof bits);  // little-endian hosts only, as the F32 path
+        cursor += sizeof bits;
+      }
+      continue;
+    }
     std::memcpy(cursor, tensor.values.data(), tensor.values.size() * sizeof(float));
     cursor += tensor.values.size() * sizeof(float);
   }

@@ -123,6 +123,33 @@ TEST_F(RunCommandCli, PrecisionSelectsTheWeightsArithmetic) {
   EXPECT_NE(bad.err.find("int4"), std::string::npos) << bad.err;
 }
 
+// import-weights --precision bf16 stores the step matrices as BF16 (a smaller file) and marks it:
+// the file runs as bf16 by default with the bits of `--precision bf16` on the checkpoint, and
+// since the bf16 path is the fp32 arithmetic on bf16-rounded weights, also at --precision fp32.
+// int8 is refused (quantised at load only).
+TEST_F(RunCommandCli, ImportWeightsInBf16RunsAsBf16) {
+  const fs::path s = sensors("seq_a_first_frame");
+  const fs::path pt = kReference / "weights.pt", f32 = dir_ / "w.safetensors", b16 = dir_ / "w_bf16.safetensors";
+  ASSERT_EQ(cli("import-weights " + pt.string() + " -o " + f32.string()).exit_code, 0);
+  const Result imp = cli("import-weights " + pt.string() + " -o " + b16.string() + " --precision bf16");
+  ASSERT_EQ(imp.exit_code, 0) << imp.err;
+  EXPECT_NE(imp.out.find("36 step matrices as BF16"), std::string::npos) << imp.out;
+  EXPECT_LT(fs::file_size(b16), 0.6 * fs::file_size(f32));
+  const auto run = [&](const fs::path& weights, const std::string& extra, const std::string& name) {
+    const fs::path out = dir_ / name;
+    const Result r = cli("run " + s.string() + " --weights " + weights.string() + " --body " + kBody.string() + " -o " +
+                         out.string() + extra);
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    return slurp(out);
+  };
+  const std::string reference_bf16 = run(pt, " --precision bf16", "a.npz");
+  EXPECT_EQ(run(b16, "", "b.npz"), reference_bf16);
+  EXPECT_EQ(run(b16, " --precision fp32", "c.npz"), reference_bf16);
+  EXPECT_NE(run(pt, "", "d.npz"), reference_bf16);
+  const Result int8 = cli("import-weights " + pt.string() + " -o " + (dir_ / "x.safetensors").string() + " --precision int8");
+  EXPECT_EQ(int8.exit_code, 2);
+}
+
 TEST_F(RunCommandCli, ImportWeightsThenRunFromSafetensorsIsIdentical) {
   const fs::path st = dir_ / "w64.safetensors";
   const Result imp = cli("import-weights " + (kReference / "weights.pt").string() + " -o " + st.string());

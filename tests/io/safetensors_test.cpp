@@ -5,7 +5,9 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 
@@ -76,6 +78,33 @@ TEST(Safetensors, RoundTripWithMetadata) {
   // The data buffer starts 8-byte aligned.
   const auto bytes = detail::read_file_bytes(dir / "w.safetensors");
   EXPECT_EQ(detail::load_le<std::uint64_t>(bytes.data()) % 8, 0u);
+}
+
+// Tensors named for BF16 are stored in 2 bytes each, rounded to nearest with ties to even (checked
+// on values just above, at and below a tie), and read back as those rounded values; the others stay
+// F32 bit for bit; naming a tensor that is not there is refused.
+TEST(Safetensors, WritesChosenTensorsAsBf16) {
+  ScratchDir dir;
+  TensorMap tensors;
+  // 1 + 2^-8 is a tie between 1 and 1 + 2^-7 (ties to the even 1); 1 + 3*2^-8 ties up to 1 + 2^-6.
+  const float tie_down = 1.0f + std::ldexp(1.0f, -8), tie_up = 1.0f + 3 * std::ldexp(1.0f, -8);
+  const float above = std::nextafter(tie_down, 2.0f);
+  tensors["a"] = {{5}, {tie_down, tie_up, above, -3.0f, 0.1f}};
+  tensors["b"] = {{2}, {0.1f, 1e-30f}};
+  write_safetensors(dir / "w.safetensors", tensors, {}, {"a"});
+  const SafetensorsFile back = read_safetensors(dir / "w.safetensors");
+  const std::vector<float> expected_a = {1.0f, 1.0f + std::ldexp(1.0f, -6), 1.0f + std::ldexp(1.0f, -7), -3.0f,
+                                         detail::bfloat16_to_float(0x3dcd)};
+  EXPECT_EQ(back.tensors.at("a").values, expected_a);
+  EXPECT_EQ(back.tensors.at("b").values, tensors["b"].values);
+  // 8 header-length bytes, the header, 5 x 2 + 2 x 4 data bytes.
+  EXPECT_EQ(std::filesystem::file_size(dir / "w.safetensors"), 8 + detail::load_le<std::uint64_t>(
+                                                                       detail::read_file_bytes(dir / "w.safetensors").data()) + 18);
+  const auto bytes = detail::read_file_bytes(dir / "w.safetensors");
+  const std::string text(bytes.begin(), bytes.end());
+  EXPECT_NE(text.find("\"a\":{\"dtype\":\"BF16\""), std::string::npos);
+  EXPECT_NE(text.find("\"b\":{\"dtype\":\"F32\""), std::string::npos);
+  EXPECT_THROW(write_safetensors(dir / "x.safetensors", tensors, {}, {"c"}), Error);
 }
 
 TEST(Safetensors, IndependentPythonParserReadsRobustcapOutput) {

@@ -81,9 +81,9 @@ struct DatasetOptions {
   // (0: one per hardware thread) and entries per batch. The figures do not depend on either.
   int threads = 0;
   int batch = nn::kMaxStepBatch;
-  // The networks' weights at this precision (fusion::MethodWeights::with_precision); fp32 is the
-  // authors' arithmetic.
-  nn::Precision precision = nn::Precision::kFp32;
+  // The networks' weights at this precision (fusion::MethodWeights::with_precision; fp32 is the
+  // authors' arithmetic); unset: the precision the file was saved in.
+  std::optional<nn::Precision> precision;
   // The offline refinement after the online pass (the authors' `run_smplify=True`), with the view's
   // K: each SequenceReport then carries refined_metrics and refined_joints. `prior` must outlive the run.
   const refine::PosePrior* prior = nullptr;

@@ -33,6 +33,9 @@ int net_output_size(Net n) noexcept;
 // §4.4, base/method_rates.h): the frame rate and rnn3's velocity scale, as decimal text ("60", "3").
 inline constexpr std::string_view kFpsMetadataKey = "robustcap.fps";
 inline constexpr std::string_view kVelocityScaleMetadataKey = "robustcap.velocity_scale";
+// The precision a file's step weights were saved in ("bf16": `import-weights --precision bf16`
+// stored them as BF16); absent means fp32. MethodWeights::stored_precision reports it.
+inline constexpr std::string_view kPrecisionMetadataKey = "robustcap.precision";
 // The two entries above with the runtime's values, for every writer of method weights (the
 // trainer's export, import-weights).
 std::map<std::string, std::string> method_metadata();
@@ -64,6 +67,9 @@ class MethodWeights {
   // quantised here, once, never per frame). kFp32 on fp32 weights gives identical networks.
   MethodWeights with_precision(nn::Precision precision) const;
   nn::Precision precision() const noexcept;
+  // The precision the loaded file stored the step weights in (kPrecisionMetadataKey; fp32 for the
+  // authors' .pt and files without the key): the precision to run them at unless asked otherwise.
+  nn::Precision stored_precision() const noexcept;
 
   const nn::RecurrentNet& net(Net n) const noexcept;
   int width(Net n) const noexcept { return net(n).hidden_size(); }

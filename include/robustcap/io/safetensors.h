@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <map>
 #include <span>
+#include <set>
 #include <string>
 
 #include "robustcap/io/tensor.h"
@@ -26,7 +27,10 @@ SafetensorsFile parse_safetensors(std::span<const std::uint8_t> bytes, std::stri
 MappedTensors map_safetensors(const std::filesystem::path& path);
 // Views into `bytes`, which must outlive them (owner is empty).
 MappedTensors view_safetensors(std::span<const std::uint8_t> bytes, std::string_view name);
+// Writes F32 tensors, except those named in `bf16_tensors`, stored as BF16 (each value rounded to
+// the nearest bfloat16, ties to even: half the bytes; read back exactly as those rounded values).
 void write_safetensors(const std::filesystem::path& path, const TensorMap& tensors,
-                       const std::map<std::string, std::string>& metadata = {});
+                       const std::map<std::string, std::string>& metadata = {},
+                       const std::set<std::string>& bf16_tensors = {});
 
 }  // namespace robustcap::io
