@@ -17,14 +17,19 @@
 #include <vector>
 
 #include "memory_floor.h"
+#include "nn/matvec.h"
+#include "nn/packed_matrix.h"
+#include "nn/quantized_matrix.h"
 #include "robustcap/nn/block_shape.h"
 #include "robustcap/nn/kernel_path.h"
+#include "robustcap/nn/precision.h"
 #include "robustcap/nn/recurrent_net.h"
 
 namespace {
 
 using robustcap::nn::BlockShape;
 using robustcap::nn::KernelPath;
+using robustcap::nn::Precision;
 using robustcap::nn::RecurrentNet;
 using robustcap::nn::RecurrentState;
 
@@ -108,29 +113,36 @@ void BM_LstmStepBatch(benchmark::State& state) {
   state.counters["us_per_stream"] = per_step.cpu * 1e6 / static_cast<double>(streams);
 }
 
-const std::vector<Net>& paper_nets() {
-  static const std::vector<Net> nets = [] {
-    std::vector<Net> v;
-    std::uint64_t seed = 1;
-    for (const auto& named : robustcap::nn::paper_block_shapes()) v.push_back(make_net(named.shape, seed++));
-    return v;
-  }();
+// The six nets at the paper's widths, their step weights in `precision` (converted from the fp32
+// nets once, as RecurrentNet::with_precision does at load).
+const std::vector<Net>& paper_nets(Precision precision = Precision::kFp32) {
+  static std::map<Precision, std::vector<Net>> cache;
+  std::vector<Net>& nets = cache[precision];
+  if (nets.empty()) {
+    if (precision == Precision::kFp32) {
+      std::uint64_t seed = 1;
+      for (const auto& named : robustcap::nn::paper_block_shapes()) nets.push_back(make_net(named.shape, seed++));
+    } else {
+      for (const auto& n : paper_nets(Precision::kFp32)) nets.push_back({n.net.with_precision(precision), n.in, n.out});
+    }
+  }
   return nets;
 }
 
-std::int64_t paper_step_bytes() {
+std::int64_t paper_step_bytes(Precision precision = Precision::kFp32) {
   std::int64_t bytes = 0;
-  for (const auto& n : paper_nets()) bytes += n.net.step_bytes();
+  for (const auto& n : paper_nets(precision)) bytes += n.net.step_bytes();
   return bytes;
 }
 
-// One step of all six nets (rnn2, rnn3, rnn4, rnn6, rnn7, rnn8): the estimator's per-frame network cost.
-void BM_PaperNetsStep(benchmark::State& state, KernelPath path) {
+// One step of all six nets (rnn2, rnn3, rnn4, rnn6, rnn7, rnn8): the estimator's per-frame network
+// cost, its floor that of the bytes its precision streams (int8: weights, row scales, offset sums).
+void BM_PaperNetsStep(benchmark::State& state, KernelPath path, Precision precision) {
   if (!robustcap::nn::kernel_path_supported(path)) {
     state.SkipWithError("this CPU lacks the instructions of this kernel path");
     return;
   }
-  const auto& nets = paper_nets();
+  const auto& nets = paper_nets(precision);
   const KernelPath before = robustcap::nn::active_kernel_path();
   robustcap::nn::set_kernel_path(path);
   std::vector<RecurrentState> states;
@@ -148,7 +160,7 @@ void BM_PaperNetsStep(benchmark::State& state, KernelPath path) {
   }
   robustcap::nn::set_kernel_path(before);
   state.counters["Mparams"] = static_cast<double>(parameters) / 1e6;
-  report(state, paper_step_bytes(), timer);
+  report(state, paper_step_bytes(precision), timer);
 }
 
 // The floor's two read-sums of as many bytes as BM_PaperNetsStep streams, on their own (its
@@ -161,16 +173,79 @@ void BM_MemoryStreamFloor(benchmark::State& state, float (*read_sum)(const float
   report(state, bytes, timer);
 }
 
+// One matrix-vector product over a matrix of `MB` (range 1) megabytes of `precision` weights
+// (range 0: 0 fp32, 1 bf16, 2 int8), range 2 columns (int8: two groups of half, as a fused LSTM
+// layer), against the floor of its own bytes: the kernels without the rest of a step.
+void BM_Matvec(benchmark::State& state) {
+  const auto precision = static_cast<Precision>(state.range(0));
+  const int cols = static_cast<int>(state.range(2));
+  const int element = precision == Precision::kFp32 ? 4 : precision == Precision::kBf16 ? 2 : 1;
+  const int rows = static_cast<int>(state.range(1) * 1000000 / (static_cast<std::int64_t>(cols) * element)) / 8 * 8;
+  robustcap::nn::detail::PackedMatrix m(rows, cols);
+  std::vector<float> w(static_cast<std::size_t>(rows) * cols);
+  for (std::size_t i = 0; i < w.size(); ++i) w[i] = 0.001f * static_cast<float>(static_cast<int>(i % 255) - 127);
+  m.set_columns(w.data(), cols, 0);
+  w = {};
+  std::vector<float> x(cols), bias(rows, 0.5f), y(rows);
+  for (int i = 0; i < cols; ++i) x[i] = 0.01f * static_cast<float>(i % 13) - 0.05f;
+  std::vector<std::int8_t> xq(cols);
+  std::int64_t bytes = 0;
+  LoopTimer* timer = nullptr;
+  if (precision == Precision::kFp32) {
+    bytes = m.bytes();
+    LoopTimer t;
+    timer = &t;
+    for (auto _ : state) {
+      robustcap::nn::detail::matvec(m, x.data(), bias.data(), y.data());
+      benchmark::DoNotOptimize(y.data());
+    }
+    report(state, bytes, t);
+  } else if (precision == Precision::kBf16) {
+    const robustcap::nn::detail::PackedBf16Matrix b(m);
+    m = {};
+    bytes = b.bytes();
+    LoopTimer t;
+    for (auto _ : state) {
+      robustcap::nn::detail::matvec(b, x.data(), bias.data(), y.data());
+      benchmark::DoNotOptimize(y.data());
+    }
+    report(state, bytes, t);
+  } else {
+    const robustcap::nn::detail::Int8Group groups[] = {{0, cols / 2, 0}, {cols / 2, cols / 2, 0}};
+    const robustcap::nn::detail::PackedInt8Matrix q(m, groups);
+    m = {};
+    bytes = q.bytes();
+    LoopTimer t;
+    for (auto _ : state) {
+      robustcap::nn::detail::matvec(q, x.data(), bias.data(), xq.data(), y.data());
+      benchmark::DoNotOptimize(y.data());
+    }
+    report(state, bytes, t);
+  }
+  (void)timer;
+}
+
 BENCHMARK_CAPTURE(BM_LstmStep, best, robustcap::nn::best_kernel_path())
     ->Arg(64)->Arg(512)->Arg(1024)->Arg(1280)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_Matvec)->ArgsProduct({{0, 1, 2}, {60, 240}, {1024, 4096}})->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_LstmStep, portable, KernelPath::kPortable)->Arg(1280)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_LstmStepBatch)->Args({1280, 1})->Args({1280, 4})->Args({1280, 16})->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_MemoryStreamFloor, plain, &robustcap::bench::stream_sum)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_MemoryStreamFloor, page_prefetch, &robustcap::bench::stream_sum_prefetched)
     ->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_PaperNetsStep, best, robustcap::nn::best_kernel_path())->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_PaperNetsStep, avx2, KernelPath::kAvx2)->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_PaperNetsStep, portable, KernelPath::kPortable)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PaperNetsStep, best, robustcap::nn::best_kernel_path(), Precision::kFp32)
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PaperNetsStep, avx2, KernelPath::kAvx2, Precision::kFp32)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PaperNetsStep, portable, KernelPath::kPortable, Precision::kFp32)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PaperNetsStep, bf16_best, robustcap::nn::best_kernel_path(), Precision::kBf16)
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PaperNetsStep, bf16_avx2, KernelPath::kAvx2, Precision::kBf16)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PaperNetsStep, int8_best, robustcap::nn::best_kernel_path(), Precision::kInt8)
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PaperNetsStep, int8_avxvnni, KernelPath::kAvxVnni, Precision::kInt8)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PaperNetsStep, int8_avx2, KernelPath::kAvx2, Precision::kInt8)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PaperNetsStep, int8_portable, KernelPath::kPortable, Precision::kInt8)
+    ->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

@@ -6,6 +6,7 @@
 #include "nn/matvec.h"
 
 #include <algorithm>
+#include <bit>
 #include <cstdint>
 #include <cstring>
 
@@ -53,9 +54,7 @@ inline void prefetch_chunk(const T* p) noexcept {
 #endif
 }
 
-// A weight as fp32: itself, or a bf16 widened (exact).
-inline float widen(float w) noexcept { return w; }
-inline float widen(std::uint16_t w) noexcept { return bf16_to_float(w); }
+
 
 // The lane reduction shared by all paths: lanes[j] += lanes[j + w] for w = 8, 4, 2, 1.
 inline float reduce_lanes(float* lanes) noexcept {
@@ -65,17 +64,16 @@ inline float reduce_lanes(float* lanes) noexcept {
   return lanes[0];
 }
 
-template <class Matrix>
-void matvec_portable(const Matrix& w, const float* x, const float* bias, float* y) noexcept {
+void matvec_portable(const PackedMatrix& w, const float* x, const float* bias, float* y) noexcept {
   const int chunks = w.chunks();
-  const auto* p = w.data();
+  const float* p = w.data();
   for (int block = 0; block < w.row_blocks(); ++block) {
     float acc[kBlockRows][kLanes] = {};
     for (int k = 0; k < chunks; ++k) {
       const float* xk = x + k * kLanes;
       prefetch_chunk(p);
       for (int r = 0; r < kBlockRows; ++r) {
-        for (int j = 0; j < kLanes; ++j) acc[r][j] += widen(p[r * kLanes + j]) * xk[j];
+        for (int j = 0; j < kLanes; ++j) acc[r][j] += p[r * kLanes + j] * xk[j];
       }
       p += kBlockRows * kLanes;
     }
@@ -85,8 +83,7 @@ void matvec_portable(const Matrix& w, const float* x, const float* bias, float* 
   }
 }
 
-template <class Matrix>
-void matvec_batch_portable(const Matrix& w, const float* const* xs, int count, const float* bias,
+void matvec_batch_portable(const PackedMatrix& w, const float* const* xs, int count, const float* bias,
                            float* const* ys) noexcept {
   const int chunks = w.chunks();
   const std::size_t block_floats = static_cast<std::size_t>(chunks) * kBlockRows * kLanes;
@@ -94,16 +91,63 @@ void matvec_batch_portable(const Matrix& w, const float* const* xs, int count, c
     const int row0 = block * kBlockRows;
     const int n = std::min(kBlockRows, w.rows() - row0);
     for (int v = 0; v < count; ++v) {
-      const auto* p = w.data() + block * block_floats;
+      const float* p = w.data() + block * block_floats;
       float acc[kBlockRows][kLanes] = {};
       for (int k = 0; k < chunks; ++k) {
         const float* xk = xs[v] + k * kLanes;
         if (v == 0) prefetch_chunk(p);
         for (int r = 0; r < kBlockRows; ++r) {
-          for (int j = 0; j < kLanes; ++j) acc[r][j] += widen(p[r * kLanes + j]) * xk[j];
+          for (int j = 0; j < kLanes; ++j) acc[r][j] += p[r * kLanes + j] * xk[j];
         }
         p += kBlockRows * kLanes;
       }
+      for (int r = 0; r < n; ++r) ys[v][row0 + r] = reduce_lanes(acc[r]) + bias[row0 + r];
+    }
+  }
+}
+
+// bf16: the fp32 loops above over chunk pairs (low halves: chunk 2m, high halves: chunk 2m + 1), so
+// each accumulator sees the same products in the same order.
+inline float bf16_low(std::uint32_t word) noexcept { return std::bit_cast<float>(word << 16); }
+inline float bf16_high(std::uint32_t word) noexcept { return std::bit_cast<float>(word & 0xffff0000u); }
+
+void bf16_block_portable(const PackedBf16Matrix& w, int block, const float* x, bool prefetch,
+                         float (&acc)[kBlockRows][kLanes]) noexcept {
+  const int chunks = w.chunks();
+  const std::uint32_t* p = w.data() + static_cast<std::size_t>(block) * w.chunk_pairs() * kBlockRows * kLanes;
+  for (int k = 0; k < chunks; k += 2) {
+    const float* xk = x + k * kLanes;
+    if (prefetch) prefetch_chunk(p);
+    for (int r = 0; r < kBlockRows; ++r) {
+      for (int j = 0; j < kLanes; ++j) acc[r][j] += bf16_low(p[r * kLanes + j]) * xk[j];
+    }
+    if (k + 1 < chunks) {
+      for (int r = 0; r < kBlockRows; ++r) {
+        for (int j = 0; j < kLanes; ++j) acc[r][j] += bf16_high(p[r * kLanes + j]) * xk[kLanes + j];
+      }
+    }
+    p += kBlockRows * kLanes;
+  }
+}
+
+void matvec_portable(const PackedBf16Matrix& w, const float* x, const float* bias, float* y) noexcept {
+  for (int block = 0; block < w.row_blocks(); ++block) {
+    float acc[kBlockRows][kLanes] = {};
+    bf16_block_portable(w, block, x, true, acc);
+    const int row0 = block * kBlockRows;
+    const int n = std::min(kBlockRows, w.rows() - row0);
+    for (int r = 0; r < n; ++r) y[row0 + r] = reduce_lanes(acc[r]) + bias[row0 + r];
+  }
+}
+
+void matvec_batch_portable(const PackedBf16Matrix& w, const float* const* xs, int count, const float* bias,
+                           float* const* ys) noexcept {
+  for (int block = 0; block < w.row_blocks(); ++block) {
+    const int row0 = block * kBlockRows;
+    const int n = std::min(kBlockRows, w.rows() - row0);
+    for (int v = 0; v < count; ++v) {
+      float acc[kBlockRows][kLanes] = {};
+      bf16_block_portable(w, block, xs[v], v == 0, acc);
       for (int r = 0; r < n; ++r) ys[v][row0 + r] = reduce_lanes(acc[r]) + bias[row0 + r];
     }
   }
@@ -118,8 +162,6 @@ void matvec_batch_portable(const Matrix& w, const float* const* xs, int count, c
 // the same bits as the portable path.
 typedef float V16 __attribute__((vector_size(64)));
 typedef float V8 __attribute__((vector_size(32)));
-typedef std::uint16_t U16x16 __attribute__((vector_size(32)));
-typedef std::uint16_t U16x8 __attribute__((vector_size(16)));
 typedef std::uint32_t U32x16 __attribute__((vector_size(64)));
 typedef std::uint32_t U32x8 __attribute__((vector_size(32)));
 
@@ -131,10 +173,12 @@ struct Zmm16 {
     std::memcpy(&r.v, p, sizeof(r.v));
     return r;
   }
-  __attribute__((always_inline)) static Zmm16 load(const std::uint16_t* p) noexcept {  // bf16, widened
-    U16x16 h;
-    std::memcpy(&h, p, sizeof(h));
-    return {reinterpret_cast<V16>(__builtin_convertvector(h, U32x16) << 16)};
+  // A row's 16 words of a bf16 chunk pair, widened: lo = chunk 2m, hi = chunk 2m + 1.
+  __attribute__((always_inline)) static void load_pair(const std::uint32_t* p, Zmm16& lo, Zmm16& hi) noexcept {
+    U32x16 words;
+    std::memcpy(&words, p, sizeof(words));
+    lo.v = (V16)(words << 16);
+    hi.v = (V16)(words & 0xffff0000u);
   }
   __attribute__((always_inline)) void add_product(const Zmm16& w, const Zmm16& x) noexcept { v += w.v * x.v; }
 };
@@ -148,12 +192,14 @@ struct Ymm16 {
     std::memcpy(&r.hi, p + 8, sizeof(r.hi));
     return r;
   }
-  __attribute__((always_inline)) static Ymm16 load(const std::uint16_t* p) noexcept {  // bf16, widened
-    U16x8 lo, hi;
-    std::memcpy(&lo, p, sizeof(lo));
-    std::memcpy(&hi, p + 8, sizeof(hi));
-    return {reinterpret_cast<V8>(__builtin_convertvector(lo, U32x8) << 16),
-            reinterpret_cast<V8>(__builtin_convertvector(hi, U32x8) << 16)};
+  __attribute__((always_inline)) static void load_pair(const std::uint32_t* p, Ymm16& lo, Ymm16& hi) noexcept {
+    U32x8 w0, w1;
+    std::memcpy(&w0, p, sizeof(w0));
+    std::memcpy(&w1, p + 8, sizeof(w1));
+    lo.lo = (V8)(w0 << 16);
+    lo.hi = (V8)(w1 << 16);
+    hi.lo = (V8)(w0 & 0xffff0000u);
+    hi.hi = (V8)(w1 & 0xffff0000u);
   }
   __attribute__((always_inline)) void add_product(const Ymm16& w, const Ymm16& x) noexcept {
     lo += w.lo * x.lo;
@@ -231,10 +277,11 @@ __attribute__((always_inline)) inline void store_block(const Vec* acc, const flo
 // The accumulators of one row block for kGroup input vectors: acc[g][r] holds the 16 lane sums of
 // row r times xs[g] (kGroup * kBlockRows accumulators must fit the register file: 2 for AVX-512's
 // 32 zmm, 1 for AVX2's 16 ymm pairs).
-template <class Vec, int kGroup, class T>
-__attribute__((always_inline)) inline void block_products(const T* block_data, int chunks, const float* const* xs,
+template <class Vec, int kGroup>
+__attribute__((always_inline)) inline void block_products(const PackedMatrix& w, int block, const float* const* xs,
                                                           Vec (&acc)[kGroup][kBlockRows]) noexcept {
-  const T* p = block_data;
+  const int chunks = w.chunks();
+  const float* p = w.data() + static_cast<std::size_t>(block) * chunks * kBlockRows * kLanes;
   for (int g = 0; g < kGroup; ++g) {
     for (int r = 0; r < kBlockRows; ++r) acc[g][r] = Vec::zero();
   }
@@ -250,15 +297,54 @@ __attribute__((always_inline)) inline void block_products(const T* block_data, i
   }
 }
 
+// bf16: chunk pairs, each row's line widened into two chunks; per accumulator the products of
+// chunk 2m and then 2m + 1, as above.
+template <class Vec, int kGroup>
+__attribute__((always_inline)) inline void block_products(const PackedBf16Matrix& w, int block,
+                                                          const float* const* xs,
+                                                          Vec (&acc)[kGroup][kBlockRows]) noexcept {
+  const int chunks = w.chunks();
+  const std::uint32_t* p = w.data() + static_cast<std::size_t>(block) * w.chunk_pairs() * kBlockRows * kLanes;
+  for (int g = 0; g < kGroup; ++g) {
+    for (int r = 0; r < kBlockRows; ++r) acc[g][r] = Vec::zero();
+  }
+  int k = 0;
+  for (; k + 2 <= chunks; k += 2) {
+    Vec x0[kGroup], x1[kGroup];
+    for (int g = 0; g < kGroup; ++g) {
+      x0[g] = Vec::load(xs[g] + k * kLanes);
+      x1[g] = Vec::load(xs[g] + (k + 1) * kLanes);
+    }
+    prefetch_chunk(p);
+    for (int r = 0; r < kBlockRows; ++r) {
+      Vec lo, hi;
+      Vec::load_pair(p + r * kLanes, lo, hi);
+      for (int g = 0; g < kGroup; ++g) {
+        acc[g][r].add_product(lo, x0[g]);
+        acc[g][r].add_product(hi, x1[g]);
+      }
+    }
+    p += kBlockRows * kLanes;
+  }
+  if (k < chunks) {  // an odd last chunk: low halves only
+    Vec x0[kGroup];
+    for (int g = 0; g < kGroup; ++g) x0[g] = Vec::load(xs[g] + k * kLanes);
+    prefetch_chunk(p);
+    for (int r = 0; r < kBlockRows; ++r) {
+      Vec lo, hi;
+      Vec::load_pair(p + r * kLanes, lo, hi);
+      for (int g = 0; g < kGroup; ++g) acc[g][r].add_product(lo, x0[g]);
+    }
+  }
+}
+
 // Inlined into each target-specific caller.
 template <class Vec, class Matrix>
 __attribute__((always_inline)) inline void matvec_vector_body(const Matrix& w, const float* x,
                                                               const float* bias, float* y) noexcept {
-  const int chunks = w.chunks();
-  const std::size_t block_floats = static_cast<std::size_t>(chunks) * kBlockRows * kLanes;
   for (int block = 0; block < w.row_blocks(); ++block) {
     Vec acc[1][kBlockRows];
-    block_products<Vec, 1>(w.data() + block * block_floats, chunks, &x, acc);
+    block_products<Vec, 1>(w, block, &x, acc);
     const int row0 = block * kBlockRows;
     store_block(acc[0], bias, row0, std::min(kBlockRows, w.rows() - row0), y);
   }
@@ -268,21 +354,18 @@ __attribute__((always_inline)) inline void matvec_vector_body(const Matrix& w, c
 template <class Vec, int kGroup, class Matrix>
 __attribute__((always_inline)) inline void matvec_batch_body(const Matrix& w, const float* const* xs, int count,
                                                              const float* bias, float* const* ys) noexcept {
-  const int chunks = w.chunks();
-  const std::size_t block_floats = static_cast<std::size_t>(chunks) * kBlockRows * kLanes;
   for (int block = 0; block < w.row_blocks(); ++block) {
-    const auto* block_data = w.data() + block * block_floats;
     const int row0 = block * kBlockRows;
     const int n = std::min(kBlockRows, w.rows() - row0);
     int v = 0;
     for (; v + kGroup <= count; v += kGroup) {
       Vec acc[kGroup][kBlockRows];
-      block_products<Vec, kGroup>(block_data, chunks, xs + v, acc);
+      block_products<Vec, kGroup>(w, block, xs + v, acc);
       for (int g = 0; g < kGroup; ++g) store_block(acc[g], bias, row0, n, ys[v + g]);
     }
     for (; v < count; ++v) {
       Vec acc[1][kBlockRows];
-      block_products<Vec, 1>(block_data, chunks, xs + v, acc);
+      block_products<Vec, 1>(w, block, xs + v, acc);
       store_block(acc[0], bias, row0, n, ys[v]);
     }
   }

@@ -21,6 +21,11 @@
 #include <immintrin.h>
 #define ROBUSTCAP_HAVE_X86_PATHS 1
 #endif
+// GCC 12 warns inside its own AVX-512 intrinsics (the self-initialised "undefined" vectors of
+// _mm512_reduce_* / shuffles), a false positive.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 
 // The epilogue's products and sums stay separately rounded on every path (no FMA contraction).
 #if defined(__GNUC__) && !defined(__clang__)
@@ -35,14 +40,25 @@ namespace {
 
 constexpr std::uintptr_t kPageBytes = 4096;
 constexpr std::uintptr_t kChunkBytes = kBlockRows * kInt8Lanes;  // 512 B: one chunk of a row block
-constexpr int kPrefetchBytes = 32768;                             // as the fp32 kernels: 8 pages ahead
+// One software prefetch per 4 KB page, 32 KB ahead, as the fp32 kernels (matvec.cpp). Measured on
+// the development machine (paper-width int8 nets and one 60 MB matrix): 16-128 KB ahead, one per
+// 1-4 KB, and the locality hints 0-3 all within the noise; none at all ~1.6x slower. The macros
+// are for A/B measurements.
+#ifndef ROBUSTCAP_NN_INT8_PREFETCH_BYTES
+#define ROBUSTCAP_NN_INT8_PREFETCH_BYTES 32768
+#endif
+#ifndef ROBUSTCAP_NN_INT8_PREFETCH_STRIDE
+#define ROBUSTCAP_NN_INT8_PREFETCH_STRIDE 4096
+#endif
+constexpr int kPrefetchBytes = ROBUSTCAP_NN_INT8_PREFETCH_BYTES;
+constexpr std::uintptr_t kPrefetchStride = ROBUSTCAP_NN_INT8_PREFETCH_STRIDE;
 static_assert(kPageBytes % kChunkBytes == 0);
 constexpr int kMaxStepBatchInt8 = 16;  // vectors per pass of matvec_batch (their scales on the stack)
 
 // One software prefetch per 4 KB page of weights (the reasoning of matvec.cpp).
 __attribute__((always_inline)) inline void prefetch_chunk(const std::int8_t* p) noexcept {
 #if defined(__GNUC__)
-  if ((reinterpret_cast<std::uintptr_t>(p) & (kPageBytes - 1)) < kChunkBytes) __builtin_prefetch(p + kPrefetchBytes, 0, 3);
+  if ((reinterpret_cast<std::uintptr_t>(p) & (kPrefetchStride - 1)) < kChunkBytes) __builtin_prefetch(p + kPrefetchBytes, 0, 3);
 #else
   (void)p;
 #endif
@@ -107,10 +123,10 @@ struct Avx2Dots {
 };
 
 struct AvxVnniDots {
-  __attribute__((target("avx2,avxvnni"))) static void dots(const std::int8_t* p, int chunks,
-                                                                          const std::int8_t* xq,
-                                                                          const std::int32_t* offsets, bool prefetch,
-                                                                          std::int32_t (&out)[kBlockRows]) noexcept {
+  // (Two accumulators per row, one per half chunk, would need 16 of the 16 ymm registers.)
+  __attribute__((target("avx2,avxvnni"))) static void dots(const std::int8_t* p, int chunks, const std::int8_t* xq,
+                                                           const std::int32_t* offsets, bool prefetch,
+                                                           std::int32_t (&out)[kBlockRows]) noexcept {
     const __m256i flip = _mm256_set1_epi8(static_cast<char>(0x80));
     __m256i acc[kBlockRows];
     for (auto& a : acc) a = _mm256_setzero_si256();
@@ -131,6 +147,9 @@ struct AvxVnniDots {
 };
 
 struct Avx512VnniDots {
+  // One accumulator per row: 8 independent vpdpbusd chains hide its latency (a chunk of 512 bytes
+  // needs 8 of them; memory delivers it in many more cycles). Two per row (even/odd chunks) made
+  // GCC 12 copy the accumulators around every iteration.
   __attribute__((target("avx512f,avx512bw,avx512vnni"))) static void dots(
       const std::int8_t* p, int chunks, const std::int8_t* xq, const std::int32_t* offsets, bool prefetch,
       std::int32_t (&out)[kBlockRows]) noexcept {
@@ -143,17 +162,51 @@ struct Avx512VnniDots {
       for (int r = 0; r < kBlockRows; ++r) acc[r] = _mm512_dpbusd_epi32(acc[r], xk, _mm512_load_si512(p + r * kInt8Lanes));
       p += kChunkBytes;
     }
-    for (int r = 0; r < kBlockRows; ++r) out[r] = _mm512_reduce_add_epi32(acc[r]) - offsets[r];
+    // The 8 rows' lane sums by one shuffle tree (integer sums: any order gives the same result).
+    __m512i t[4];
+    for (int i = 0; i < 4; ++i) {
+      const __m512i lo = _mm512_shuffle_i64x2(acc[2 * i], acc[2 * i + 1], 0x44);  // [a.256lo | b.256lo]
+      const __m512i hi = _mm512_shuffle_i64x2(acc[2 * i], acc[2 * i + 1], 0xee);  // [a.256hi | b.256hi]
+      t[i] = _mm512_add_epi32(lo, hi);  // lanes 0-7: row 2i, 8-15: row 2i + 1
+    }
+    __m512i u[2];
+    for (int i = 0; i < 2; ++i) {
+      const __m512i lo = _mm512_shuffle_i64x2(t[2 * i], t[2 * i + 1], 0x88);
+      const __m512i hi = _mm512_shuffle_i64x2(t[2 * i], t[2 * i + 1], 0xdd);
+      u[i] = _mm512_add_epi32(lo, hi);  // 128-bit lane j: 4 partial sums of row 4i + j
+    }
+    __m512i v = _mm512_add_epi32(_mm512_unpacklo_epi32(u[0], u[1]), _mm512_unpackhi_epi32(u[0], u[1]));
+    v = _mm512_add_epi32(_mm512_unpacklo_epi64(v, v), _mm512_unpackhi_epi64(v, v));
+    // 128-bit lane j: [row j, row 4 + j, row j, row 4 + j].
+    alignas(64) std::int32_t lanes[16];
+    _mm512_store_si512(lanes, v);
+    for (int j = 0; j < 4; ++j) {
+      out[j] = lanes[4 * j] - offsets[j];
+      out[4 + j] = lanes[4 * j + 1] - offsets[4 + j];
+    }
   }
 };
 
 #endif
 
-// y rows of one block: float(dot_0) * (s_w0 * s_x0) [+ float(dot_1) * (s_w1 * s_x1)] + bias.
+// y rows of one block: float(dot_0) * (s_w0 * s_x0) [+ float(dot_1) * (s_w1 * s_x1)] + bias. A
+// full block runs as fixed-length loops the compiler turns into 8-lane vector code on the wide
+// paths (the same IEEE operations per row, so the same bits as the scalar tail).
 __attribute__((always_inline)) inline void store_block(const PackedInt8Matrix& w, int row0,
                                                        const std::int32_t (&dots)[kMaxInt8Groups][kBlockRows],
                                                        const float* sx, const float* bias, float* y) noexcept {
   const int n = std::min(kBlockRows, w.rows() - row0);
+  if (n == kBlockRows) {
+    float v[kBlockRows];
+    const float* s0 = w.scales(0) + row0;
+    for (int r = 0; r < kBlockRows; ++r) v[r] = static_cast<float>(dots[0][r]) * (s0[r] * sx[0]);
+    if (w.group_count() > 1) {
+      const float* s1 = w.scales(1) + row0;
+      for (int r = 0; r < kBlockRows; ++r) v[r] = v[r] + static_cast<float>(dots[1][r]) * (s1[r] * sx[1]);
+    }
+    for (int r = 0; r < kBlockRows; ++r) y[row0 + r] = v[r] + bias[row0 + r];
+    return;
+  }
   for (int r = 0; r < n; ++r) {
     const int row = row0 + r;
     float v = static_cast<float>(dots[0][r]) * (w.scales(0)[row] * sx[0]);

@@ -40,15 +40,28 @@ std::uint16_t float_to_bf16(float value) noexcept {
 
 float bf16_to_float(std::uint16_t value) noexcept { return std::bit_cast<float>(static_cast<std::uint32_t>(value) << 16); }
 
+namespace {
+std::size_t bf16_index(int row, int col, int pairs) noexcept {
+  const auto block = static_cast<std::size_t>(row / kBlockRows);
+  const auto pair = static_cast<std::size_t>(col / (2 * kLanes));
+  return ((block * pairs + pair) * kBlockRows + row % kBlockRows) * kLanes + col % kLanes;
+}
+}  // namespace
+
 PackedBf16Matrix::PackedBf16Matrix(const PackedMatrix& w) : rows_(w.rows()), padded_cols_(w.padded_cols()) {
-  data_.reset(allocate_zeroed<std::uint16_t>(size()));
-  // Same layout, element by element.
-  const float* src = w.data();
-  for (std::size_t i = 0; i < size(); ++i) data_[i] = float_to_bf16(src[i]);
+  data_.reset(allocate_zeroed<std::uint32_t>(size()));
+  const int pairs = chunk_pairs();
+  for (int r = 0; r < padded_rows(); ++r) {
+    for (int c = 0; c < padded_cols_; ++c) {
+      const std::uint32_t half = float_to_bf16(r < rows_ ? w.at(r, c) : 0.0f);
+      data_[bf16_index(r, c, pairs)] |= (c / kLanes) % 2 == 0 ? half : half << 16;
+    }
+  }
 }
 
 float PackedBf16Matrix::at(int row, int col) const noexcept {
-  return bf16_to_float(data_[packed_index(row, col, chunks(), kLanes)]);
+  const std::uint32_t word = data_[bf16_index(row, col, chunk_pairs())];
+  return bf16_to_float(static_cast<std::uint16_t>((col / kLanes) % 2 == 0 ? word & 0xffffu : word >> 16));
 }
 
 PackedInt8Matrix::PackedInt8Matrix(const PackedMatrix& w, std::span<const Int8Group> groups)

@@ -1,10 +1,13 @@
 #pragma once
 // bf16 and int8 copies of a PackedMatrix, made once at load (RecurrentNet::with_precision).
 //
-// PackedBf16Matrix keeps the fp32 layout of packed_matrix.h (blocks of kBlockRows rows, chunks of
-// kLanes columns, rows interleaved per chunk) with 2-byte elements, so its kernel widens each chunk
-// row in registers (bf16 -> fp32 is exact: the bits shifted up by 16) and then does the fp32
-// kernel's arithmetic in the fp32 kernel's order.
+// PackedBf16Matrix keeps the blocking of packed_matrix.h (blocks of kBlockRows rows, chunks of
+// kLanes columns, rows interleaved) with 2-byte elements, two chunks paired in one 64-byte line:
+//   block b, chunk pair m, row r, word j (32 bits)  ->  words[((b * pairs + m) * kBlockRows + r) * kLanes + j]
+//   low 16 bits: column 32m + j; high 16 bits: column 32m + 16 + j
+// so one load gives a row's 16 lanes of two chunks, widened to fp32 (exact) by one shift (low
+// halves) and one and (high halves), without cross-lane conversions; the kernel then does the
+// fp32 kernel's arithmetic in its order (lane j: columns j, j + 16, ...), giving its bits.
 //
 // PackedInt8Matrix uses the same blocking with chunks of kInt8Lanes = 64 columns (one cache line,
 // one zmm of bytes, 16 vpdpbusd lanes of 4 bytes):
@@ -44,16 +47,18 @@ class PackedBf16Matrix {
   int padded_cols() const noexcept { return padded_cols_; }
   int row_blocks() const noexcept { return padded_rows() / kBlockRows; }
   int chunks() const noexcept { return padded_cols_ / kLanes; }
-  const std::uint16_t* data() const noexcept { return data_.get(); }
-  std::size_t size() const noexcept { return static_cast<std::size_t>(padded_rows()) * padded_cols_; }
-  std::int64_t bytes() const noexcept { return static_cast<std::int64_t>(size() * sizeof(std::uint16_t)); }
+  int chunk_pairs() const noexcept { return (chunks() + 1) / 2; }
+  const std::uint32_t* data() const noexcept { return data_.get(); }
+  // 32-bit words: an odd last chunk's high halves are zero padding.
+  std::size_t size() const noexcept { return static_cast<std::size_t>(padded_rows()) * chunk_pairs() * kLanes; }
+  std::int64_t bytes() const noexcept { return static_cast<std::int64_t>(size() * sizeof(std::uint32_t)); }
   // The weight as the kernels see it (widened to fp32).
   float at(int row, int col) const noexcept;
 
  private:
   int rows_ = 0;
   int padded_cols_ = 0;
-  std::unique_ptr<std::uint16_t[], AlignedFree> data_;
+  std::unique_ptr<std::uint32_t[], AlignedFree> data_;
 };
 
 inline constexpr int kInt8Lanes = 64;     // int8 columns per chunk

@@ -89,7 +89,7 @@ TEST_P(Bf16Sizes, EqualsFp32KernelOnRoundedWeightsOnEveryPath) {
   for (std::size_t i = 0; i < w.size(); ++i) rounded[i] = detail::bf16_to_float(detail::float_to_bf16(w[i]));
   PackedMatrix mr(rows, round_up(cols, kLanes));
   mr.set_columns(rounded.data(), cols, 0);
-  EXPECT_EQ(b.bytes() * 2, m.bytes());
+  EXPECT_EQ(b.bytes(), static_cast<std::int64_t>(m.padded_rows()) * round_up(m.padded_cols(), 2 * kLanes) * 2);
   for (int r = 0; r < rows; ++r) ASSERT_EQ(b.at(r, cols - 1), rounded[static_cast<std::size_t>(r) * cols + cols - 1]);
 
   constexpr int kCount = 5;
@@ -362,7 +362,11 @@ TEST(WithPrecision, ConvertsOnceAndReportsItsBytes) {
   const auto& m = net.impl();
   std::int64_t bias = static_cast<std::int64_t>(m.linear1.bias.size() + m.linear2.bias.size()) * 4;
   for (const auto& l : m.lstm) bias += static_cast<std::int64_t>(l.bias.size()) * 4;
-  EXPECT_EQ(bf16.step_bytes(), (net.step_bytes() - bias) / 2 + bias);
+  const auto& b = bf16.impl();
+  std::int64_t bf16_bytes = bias + b.linear1.weight_bf16.bytes() + b.linear2.weight_bf16.bytes();
+  for (const auto& l : b.lstm) bf16_bytes += l.fused_bf16.bytes();
+  EXPECT_EQ(bf16.step_bytes(), bf16_bytes);
+  EXPECT_LE(bf16.step_bytes() - bias, (net.step_bytes() - bias) / 2 + 64 * 1024);
   const auto& q = int8.impl();
   std::int64_t int8_bytes = bias + q.linear1.weight_int8.bytes() + q.linear2.weight_int8.bytes();
   for (const auto& l : q.lstm) int8_bytes += l.fused_int8.bytes();
