@@ -3,12 +3,15 @@
 // (vision updater: synthetic landmarks, then rnn6 + rnn4). BM_MemoryFloor streams as many bytes as
 // the weights one step reads: a step cannot be faster than that on a memory-bound machine.
 // Each step benchmark reports `x_floor` = its time over the floor's (bench/memory_floor.h).
+// The .../bf16 and .../int8 variants run the same step on MethodWeights::with_precision of the
+// same weights, each against the floor of the bytes its own precision streams.
 #include <benchmark/benchmark.h>
 
 #include "memory_floor.h"
 
 #include <cmath>
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <random>
 #include <vector>
@@ -17,6 +20,7 @@
 #include "robustcap/fusion/estimator.h"
 #include "robustcap/fusion/method_weights.h"
 #include "robustcap/io/tensor.h"
+#include "robustcap/nn/precision.h"
 
 namespace {
 
@@ -68,6 +72,13 @@ io::TensorMap paper_tensors() {
 struct Shared {
   fusion::MethodWeights weights = fusion::MethodWeights::from_tensors(paper_tensors(), "random paper-width weights");
   body::BodyModel body = body::BodyModel::default_body();
+  std::map<nn::Precision, fusion::MethodWeights> converted;  // made on first use
+  const fusion::MethodWeights& at(nn::Precision precision) {
+    if (precision == nn::Precision::kFp32) return weights;
+    auto it = converted.find(precision);
+    if (it == converted.end()) it = converted.emplace(precision, weights.with_precision(precision)).first;
+    return it->second;
+  }
 };
 Shared& shared() {
   static Shared s;
@@ -88,9 +99,10 @@ fusion::SensorFrame make_frame(float confidence) {
   return f;
 }
 
-void step_benchmark(benchmark::State& state, float confidence) {
+void step_benchmark(benchmark::State& state, float confidence, nn::Precision precision = nn::Precision::kFp32) {
   Shared& s = shared();
-  fusion::Estimator estimator(s.weights, s.body);
+  const fusion::MethodWeights& weights = s.at(precision);
+  fusion::Estimator estimator(weights, s.body);
   const fusion::SensorFrame frame = make_frame(confidence);
   fusion::FrameOptions first;
   first.first_frame = true;
@@ -104,7 +116,7 @@ void step_benchmark(benchmark::State& state, float confidence) {
     if (!st.ok()) state.SkipWithError(std::string(st.message()).c_str());
   }
   const bench::Seconds step = timer.per_iteration(state);
-  const std::int64_t bytes = s.weights.step_bytes();
+  const std::int64_t bytes = weights.step_bytes();
   const bench::Seconds floor = bench::floor_seconds(bytes);
   state.SetBytesProcessed(state.iterations() * bytes);
   state.counters["weight_MB"] = bytes / 1e6;
@@ -118,6 +130,9 @@ void step_benchmark(benchmark::State& state, float confidence) {
 
 void BM_EstimatorStep_paper_high(benchmark::State& state) { step_benchmark(state, 0.9f); }
 void BM_EstimatorStep_paper_low(benchmark::State& state) { step_benchmark(state, 0.3f); }
+void BM_EstimatorStep_paper(benchmark::State& state, float confidence, nn::Precision precision) {
+  step_benchmark(state, confidence, precision);
+}
 
 // The floor's two read-sums on their own (x_floor takes the faster).
 void BM_MemoryFloor(benchmark::State& state, float (*read_sum)(const float*, std::size_t)) {
@@ -130,6 +145,14 @@ void BM_MemoryFloor(benchmark::State& state, float (*read_sum)(const float*, std
 
 BENCHMARK(BM_EstimatorStep_paper_high)->Name("BM_EstimatorStep/paper/high_confidence")->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_EstimatorStep_paper_low)->Name("BM_EstimatorStep/paper/low_confidence")->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_EstimatorStep_paper, high_confidence_bf16, 0.9f, nn::Precision::kBf16)
+    ->Name("BM_EstimatorStep/paper/high_confidence/bf16")->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_EstimatorStep_paper, low_confidence_bf16, 0.3f, nn::Precision::kBf16)
+    ->Name("BM_EstimatorStep/paper/low_confidence/bf16")->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_EstimatorStep_paper, high_confidence_int8, 0.9f, nn::Precision::kInt8)
+    ->Name("BM_EstimatorStep/paper/high_confidence/int8")->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_EstimatorStep_paper, low_confidence_int8, 0.3f, nn::Precision::kInt8)
+    ->Name("BM_EstimatorStep/paper/low_confidence/int8")->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_MemoryFloor, plain, &bench::stream_sum)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_MemoryFloor, page_prefetch, &bench::stream_sum_prefetched)->Unit(benchmark::kMicrosecond);
 
