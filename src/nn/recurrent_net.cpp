@@ -208,8 +208,8 @@ std::int64_t product_bytes(Precision precision, const PackedMatrix& f32, const P
 }
 
 std::int64_t step_bytes_of(const RecurrentNet::Impl& m) {
-  auto linear = [&m](const LinearLayer& l) {
-    return product_bytes(m.precision, l.weight, l.weight_bf16, l.weight_int8, l.bias);
+  auto linear = [](const LinearLayer& l) {
+    return product_bytes(l.precision, l.weight, l.weight_bf16, l.weight_int8, l.bias);
   };
   std::int64_t bytes = linear(m.linear1) + linear(m.linear2);
   for (const auto& layer : m.lstm) {
@@ -262,15 +262,15 @@ void product_batch(Precision precision, const PackedMatrix& f32, const PackedBf1
   }
 }
 
-void linear(const RecurrentNet::Impl& m, const LinearLayer& l, const float* x, std::int8_t* xq, float* y) noexcept {
-  product(m.precision, l.weight, l.weight_bf16, l.weight_int8, x, l.bias.data(), xq, y);
+void linear(const RecurrentNet::Impl&, const LinearLayer& l, const float* x, std::int8_t* xq, float* y) noexcept {
+  product(l.precision, l.weight, l.weight_bf16, l.weight_int8, x, l.bias.data(), xq, y);
 }
 void lstm_product(const RecurrentNet::Impl& m, const LstmLayer& l, const float* xh, std::int8_t* xq, float* z) noexcept {
   product(m.precision, l.fused, l.fused_bf16, l.fused_int8, xh, l.bias.data(), xq, z);
 }
-void linear_batch(const RecurrentNet::Impl& m, const LinearLayer& l, const float* const* xs, int count,
+void linear_batch(const RecurrentNet::Impl&, const LinearLayer& l, const float* const* xs, int count,
                   std::int8_t* const* xqs, float* const* ys) noexcept {
-  product_batch(m.precision, l.weight, l.weight_bf16, l.weight_int8, xs, count, l.bias.data(), xqs, ys);
+  product_batch(l.precision, l.weight, l.weight_bf16, l.weight_int8, xs, count, l.bias.data(), xqs, ys);
 }
 void lstm_product_batch(const RecurrentNet::Impl& m, const LstmLayer& l, const float* const* xs, int count,
                         std::int8_t* const* xqs, float* const* ys) noexcept {
@@ -417,17 +417,14 @@ RecurrentNet RecurrentNet::with_precision(Precision precision) const {
   q->output_size = m.output_size;
   q->parameter_count = m.parameter_count;
   // Each product's weights in the new precision; the fp32 copy is left out (memory).
-  auto convert_linear = [precision](const LinearLayer& l) {
+  // linear1 and linear2 in bf16 for bf16 and int8 nets alike (LinearLayer::precision).
+  auto convert_linear = [](const LinearLayer& l) {
     LinearLayer out;
+    out.precision = Precision::kBf16;
     out.in = l.in;
     out.out = l.out;
     out.bias = l.bias;
-    if (precision == Precision::kBf16) {
-      out.weight_bf16 = PackedBf16Matrix(l.weight);
-    } else {
-      const detail::Int8Group group{0, l.in, 0};
-      out.weight_int8 = PackedInt8Matrix(l.weight, std::span(&group, 1));
-    }
+    out.weight_bf16 = PackedBf16Matrix(l.weight);
     return out;
   };
   q->linear1 = convert_linear(m.linear1);

@@ -16,6 +16,10 @@ namespace detail {
 // y = W x + b; `in` and `out` are the unpadded widths. The weights of the net's precision are
 // filled, the others empty (init_net layers are always fp32).
 struct LinearLayer {
+  // The weights this layer's products use. An int8 net keeps linear1 and linear2 in bf16: their
+  // inputs (raw sensor features of mixed scales) and outputs (positions in metres, 6D rotations)
+  // lose most under int8, and they are ~1-4% of the net's bytes.
+  Precision precision = Precision::kFp32;
   PackedMatrix weight;
   PackedBf16Matrix weight_bf16;
   PackedInt8Matrix weight_int8;  // one column group: [0, in)

@@ -368,11 +368,15 @@ TEST(WithPrecision, ConvertsOnceAndReportsItsBytes) {
   EXPECT_EQ(bf16.step_bytes(), bf16_bytes);
   EXPECT_LE(bf16.step_bytes() - bias, (net.step_bytes() - bias) / 2 + 64 * 1024);
   const auto& q = int8.impl();
-  std::int64_t int8_bytes = bias + q.linear1.weight_int8.bytes() + q.linear2.weight_int8.bytes();
+  // int8: the LSTM layers in int8, linear1 and linear2 in bf16 (LinearLayer::precision).
+  std::int64_t int8_bytes = bias + q.linear1.weight_bf16.bytes() + q.linear2.weight_bf16.bytes();
   for (const auto& l : q.lstm) int8_bytes += l.fused_int8.bytes();
   EXPECT_EQ(int8.step_bytes(), int8_bytes);
   EXPECT_EQ(q.lstm[0].fused_int8.group_count(), 2);
-  EXPECT_EQ(q.linear1.weight_int8.group_count(), 1);
+  EXPECT_EQ(q.linear1.precision, Precision::kBf16);
+  EXPECT_EQ(q.linear2.precision, Precision::kBf16);
+  EXPECT_EQ(q.linear1.weight_int8.bytes(), 0);
+  EXPECT_EQ(b.linear1.precision, Precision::kBf16);
   // Already converted: the same net back, and no second rounding.
   EXPECT_EQ(&int8.with_precision(Precision::kInt8).impl(), &int8.impl());
   EXPECT_THROW((void)int8.with_precision(Precision::kBf16), Error);

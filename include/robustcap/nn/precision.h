@@ -2,9 +2,11 @@
 // The precision of a recurrent net's step weights (RecurrentNet::with_precision).
 //
 // kFp32 is the faithful path (the authors' weights as trained). kBf16 rounds every step weight to
-// bfloat16 once, at load, and computes in fp32. kInt8 quantises every step weight symmetrically per
-// row (and per source matrix of a fused LSTM row) and each step's inputs per vector, with exact
-// integer dot products. Either way the init_net stays fp32. docs/performance.md has the details.
+// bfloat16 once, at load, and computes in fp32. kInt8 quantises the LSTM weights (98% of a
+// paper-width net's bytes) symmetrically per row (and per source matrix of a fused LSTM row) and
+// each step's inputs per vector, with exact integer dot products; linear1 and linear2 stay bf16
+// (int8 there, on inputs of mixed scales and outputs in metres, cost 7x the joint-angle error).
+// Either way the init_net stays fp32. docs/performance.md has the details.
 #include <cstdint>
 #include <optional>
 #include <string_view>

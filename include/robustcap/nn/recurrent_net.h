@@ -42,9 +42,10 @@ class RecurrentNet {
   // This net with the step weights (linear1, the fused LSTM layers, linear2) in `precision`,
   // converted here, once (init_net stays fp32: it runs once per sequence). The result shares no
   // mutable data with this net; its states are its own (RecurrentState(result)). kBf16: each
-  // weight rounded to bf16 (nearest even), products in fp32. kInt8: symmetric per-row int8 weights
-  // (W_ih and W_hh parts of an LSTM row scaled separately), each step's inputs quantised per
-  // vector, exact integer dot products (matvec.h has the formula). with_precision(precision())
+  // weight rounded to bf16 (nearest even), products in fp32. kInt8: the LSTM layers in symmetric
+  // per-row int8 (W_ih and W_hh parts of a row scaled separately), each step's inputs quantised
+  // per vector, exact integer dot products (matvec.h has the formula); linear1 and linear2 in bf16
+  // (precision.h says why). with_precision(precision())
   // returns this net. Throws robustcap::Error(kUnsupported) when converting a bf16 or int8 net to
   // another precision (convert the fp32 net instead: re-quantising loses accuracy twice).
   RecurrentNet with_precision(Precision precision) const;
