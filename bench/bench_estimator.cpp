@@ -134,6 +134,21 @@ void BM_EstimatorStep_paper(benchmark::State& state, float confidence, nn::Preci
   step_benchmark(state, confidence, precision);
 }
 
+// The one-off conversion of the fp32 paper-width weights (at load, with --precision), against the
+// time to read their fp32 bytes once.
+void BM_WithPrecision(benchmark::State& state, nn::Precision precision) {
+  const fusion::MethodWeights& weights = shared().weights;
+  const bench::LoopTimer timer;
+  for (auto _ : state) {
+    fusion::MethodWeights converted = weights.with_precision(precision);
+    benchmark::DoNotOptimize(&converted);
+  }
+  const bench::Seconds convert = timer.per_iteration(state);
+  const bench::Seconds floor = bench::floor_seconds(weights.step_bytes());
+  state.counters["fp32_MB"] = weights.step_bytes() / 1e6;
+  state.counters["x_read"] = convert.cpu / floor.cpu;
+}
+
 // The floor's two read-sums on their own (x_floor takes the faster).
 void BM_MemoryFloor(benchmark::State& state, float (*read_sum)(const float*, std::size_t)) {
   const std::int64_t bytes = shared().weights.step_bytes();
@@ -153,6 +168,8 @@ BENCHMARK_CAPTURE(BM_EstimatorStep_paper, high_confidence_int8, 0.9f, nn::Precis
     ->Name("BM_EstimatorStep/paper/high_confidence/int8")->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_EstimatorStep_paper, low_confidence_int8, 0.3f, nn::Precision::kInt8)
     ->Name("BM_EstimatorStep/paper/low_confidence/int8")->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_WithPrecision, bf16, nn::Precision::kBf16)->Iterations(3)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_WithPrecision, int8, nn::Precision::kInt8)->Iterations(3)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_MemoryFloor, plain, &bench::stream_sum)->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_MemoryFloor, page_prefetch, &bench::stream_sum_prefetched)->Unit(benchmark::kMicrosecond);
 

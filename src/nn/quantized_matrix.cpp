@@ -50,11 +50,20 @@ std::size_t bf16_index(int row, int col, int pairs) noexcept {
 
 PackedBf16Matrix::PackedBf16Matrix(const PackedMatrix& w) : rows_(w.rows()), padded_cols_(w.padded_cols()) {
   data_.reset(allocate_zeroed<std::uint32_t>(size()));
-  const int pairs = chunk_pairs();
-  for (int r = 0; r < padded_rows(); ++r) {
-    for (int c = 0; c < padded_cols_; ++c) {
-      const std::uint32_t half = float_to_bf16(r < rows_ ? w.at(r, c) : 0.0f);
-      data_[bf16_index(r, c, pairs)] |= (c / kLanes) % 2 == 0 ? half : half << 16;
+  // One pass over w's layout (its padding rows and columns are zero): chunk 2m into the low
+  // halves, chunk 2m + 1 into the high halves.
+  const float* src = w.data();
+  const int chunks = w.chunks(), pairs = chunk_pairs();
+  constexpr int kChunk = kBlockRows * kLanes;
+  for (int block = 0; block < row_blocks(); ++block) {
+    for (int m = 0; m < pairs; ++m) {
+      const float* lo = src + (static_cast<std::size_t>(block) * chunks + 2 * m) * kChunk;
+      std::uint32_t* dst = data_.get() + (static_cast<std::size_t>(block) * pairs + m) * kChunk;
+      const bool has_high = 2 * m + 1 < chunks;
+      for (int i = 0; i < kChunk; ++i) {
+        const std::uint32_t high = has_high ? float_to_bf16(lo[kChunk + i]) : 0u;
+        dst[i] = float_to_bf16(lo[i]) | high << 16;
+      }
     }
   }
 }
@@ -80,21 +89,53 @@ PackedInt8Matrix::PackedInt8Matrix(const PackedMatrix& w, std::span<const Int8Gr
   data_.reset(allocate_zeroed<std::int8_t>(size()));
   scales_.reset(allocate_zeroed<float>(per_group * group_count_));
   offset_sums_.reset(allocate_zeroed<std::int32_t>(per_group * group_count_));
+  // Block by block through w's layout, in its memory order: one pass for the row maxima, one to
+  // quantise. A group's chunks are whole (its column starts on a chunk boundary and w is zero
+  // past its columns), so zeros in them change neither the maxima nor q.
+  const float* src = w.data();
+  const int chunks = w.chunks();
+  const int q_chunks = padded_cols_ / kInt8Lanes;
+  constexpr float kRound = 12582912.0f;  // 1.5 * 2^23: adding it rounds to an integer, half to even
   for (int g = 0; g < group_count_; ++g) {
     const Int8Group& group = groups_[g];
-    for (int r = 0; r < rows_; ++r) {
-      float max_abs = 0.0f;
-      for (int c = 0; c < group.cols; ++c) max_abs = std::max(max_abs, std::abs(w.at(r, group.column + c)));
-      const float scale = max_abs / 127.0f;
-      std::int32_t sum = 0;
-      for (int c = 0; c < group.cols && max_abs > 0.0f; ++c) {
-        const float q = std::clamp(std::nearbyint(w.at(r, group.column + c) / scale), -127.0f, 127.0f);
-        const auto qi = static_cast<std::int8_t>(q);
-        data_[packed_index(r, group.q_column + c, chunks(), kInt8Lanes)] = qi;
-        sum += qi;
+    assert(group.column % kLanes == 0);
+    const int first_chunk = group.column / kLanes;
+    const int group_chunks = round_up(group.cols, kLanes) / kLanes;
+    for (int block = 0; block < row_blocks(); ++block) {
+      const float* block_src = src + (static_cast<std::size_t>(block) * chunks + first_chunk) * kBlockRows * kLanes;
+      float max_abs[kBlockRows] = {};
+      for (int k = 0; k < group_chunks; ++k) {
+        for (int r = 0; r < kBlockRows; ++r) {
+          const float* row = block_src + (static_cast<std::size_t>(k) * kBlockRows + r) * kLanes;
+          for (int j = 0; j < kLanes; ++j) max_abs[r] = std::max(max_abs[r], std::abs(row[j]));
+        }
       }
-      scales_[g * per_group + r] = scale;
-      offset_sums_[g * per_group + r] = 128 * sum;
+      float scale[kBlockRows];
+      std::int32_t sum[kBlockRows] = {};
+      for (int r = 0; r < kBlockRows; ++r) scale[r] = max_abs[r] / 127.0f;
+      std::int8_t* block_dst = data_.get() + static_cast<std::size_t>(block) * q_chunks * kBlockRows * kInt8Lanes;
+      for (int k = 0; k < group_chunks; ++k) {
+        const int q_col = group.q_column + k * kLanes;  // 16 int8 columns, inside one 64-column chunk
+        for (int r = 0; r < kBlockRows; ++r) {
+          if (!(max_abs[r] > 0.0f)) continue;
+          const float* row = block_src + (static_cast<std::size_t>(k) * kBlockRows + r) * kLanes;
+          std::int8_t* dst = block_dst + (static_cast<std::size_t>(q_col / kInt8Lanes) * kBlockRows + r) * kInt8Lanes +
+                             q_col % kInt8Lanes;
+          for (int j = 0; j < kLanes; ++j) {
+            float q = row[j] / scale[r];
+            q = q > 127.0f ? 127.0f : q;
+            q = q < -127.0f ? -127.0f : q;
+            q = (q + kRound) - kRound;
+            dst[j] = static_cast<std::int8_t>(static_cast<int>(q));
+            sum[r] += dst[j];
+          }
+        }
+      }
+      for (int r = 0; r < kBlockRows; ++r) {
+        const std::size_t row = static_cast<std::size_t>(block) * kBlockRows + r;
+        scales_[g * per_group + row] = scale[r];
+        offset_sums_[g * per_group + row] = 128 * sum[r];
+      }
     }
   }
 }
