@@ -188,7 +188,8 @@ void BM_Matvec(benchmark::State& state) {
   w = {};
   std::vector<float> x(cols), bias(rows, 0.5f), y(rows);
   for (int i = 0; i < cols; ++i) x[i] = 0.01f * static_cast<float>(i % 13) - 0.05f;
-  std::vector<std::int8_t> xq(cols);
+  std::vector<std::int32_t> xq_storage(cols + 2 * static_cast<std::size_t>(rows) + 64);  // int8 scratch, 4-byte aligned
+  auto* xq_data = reinterpret_cast<std::int8_t*>(xq_storage.data());
   std::int64_t bytes = 0;
   LoopTimer* timer = nullptr;
   if (precision == Precision::kFp32) {
@@ -217,7 +218,7 @@ void BM_Matvec(benchmark::State& state) {
     bytes = q.bytes();
     LoopTimer t;
     for (auto _ : state) {
-      robustcap::nn::detail::matvec(q, x.data(), bias.data(), xq.data(), y.data());
+      robustcap::nn::detail::matvec(q, x.data(), bias.data(), xq_data, y.data());
       benchmark::DoNotOptimize(y.data());
     }
     report(state, bytes, t);

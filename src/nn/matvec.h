@@ -54,8 +54,8 @@ void matvec_batch(KernelPath path, const PackedBf16Matrix& w, const float* const
 // xq: s_x = max|x| / 127, q = round_half_even(x * (127 / max|x|)) (a zero group: s_x = 0, q = 0); then
 //   y[r] = float(dot_0) * (s_w[r,0] * s_x[0]) + float(dot_1) * (s_w[r,1] * s_x[1]) + bias[r]
 // with dot_g the exact int32 dot product of the group's int8 weights and inputs, in that order, so
-// every path gives the same bits. x must hold finite floats; xq is scratch of w.padded_cols()
-// bytes (any alignment). Allocation-free, no throw.
+// every path gives the same bits. x must hold finite floats; xq is scratch of w.scratch_bytes()
+// bytes, 4-byte aligned. Allocation-free, no throw.
 void matvec(const PackedInt8Matrix& w, const float* x, const float* bias, std::int8_t* xq, float* y) noexcept;
 void matvec(KernelPath path, const PackedInt8Matrix& w, const float* x, const float* bias, std::int8_t* xq,
             float* y) noexcept;

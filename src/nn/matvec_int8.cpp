@@ -68,10 +68,10 @@ __attribute__((always_inline)) inline void prefetch_chunk(const std::int8_t* p) 
 // generic int8_body, which has no target attributes.)
 // The exact dot products of the kBlockRows rows of one block's column group with its inputs:
 // p = the group's first chunk in the block, xq = the group's first input byte, offsets = the
-// rows' 128 * sum(q) (used by the u8 x s8 kernels).
+// rows' 128 * sum(q) (used by the u8 x s8 kernels); out receives the kBlockRows sums.
 struct PortableDots {
   static void dots(const std::int8_t* p, int chunks, const std::int8_t* xq, const std::int32_t*, bool prefetch,
-                   std::int32_t (&out)[kBlockRows]) noexcept {
+                   std::int32_t* out) noexcept {
     std::int32_t acc[kBlockRows] = {};
     for (int k = 0; k < chunks; ++k) {
       const std::int8_t* xk = xq + k * kInt8Lanes;
@@ -100,7 +100,7 @@ struct Avx2Dots {
   __attribute__((target("avx2"))) static void dots(const std::int8_t* p, int chunks,
                                                                   const std::int8_t* xq, const std::int32_t*,
                                                                   bool prefetch,
-                                                                  std::int32_t (&out)[kBlockRows]) noexcept {
+                                                                  std::int32_t* out) noexcept {
     __m256i acc[kBlockRows];
     for (auto& a : acc) a = _mm256_setzero_si256();
     for (int k = 0; k < chunks; ++k) {
@@ -126,7 +126,7 @@ struct AvxVnniDots {
   // (Two accumulators per row, one per half chunk, would need 16 of the 16 ymm registers.)
   __attribute__((target("avx2,avxvnni"))) static void dots(const std::int8_t* p, int chunks, const std::int8_t* xq,
                                                            const std::int32_t* offsets, bool prefetch,
-                                                           std::int32_t (&out)[kBlockRows]) noexcept {
+                                                           std::int32_t* out) noexcept {
     const __m256i flip = _mm256_set1_epi8(static_cast<char>(0x80));
     __m256i acc[kBlockRows];
     for (auto& a : acc) a = _mm256_setzero_si256();
@@ -152,7 +152,7 @@ struct Avx512VnniDots {
   // GCC 12 copy the accumulators around every iteration.
   __attribute__((target("avx512f,avx512bw,avx512vnni"))) static void dots(
       const std::int8_t* p, int chunks, const std::int8_t* xq, const std::int32_t* offsets, bool prefetch,
-      std::int32_t (&out)[kBlockRows]) noexcept {
+      std::int32_t* out) noexcept {
     const __m512i flip = _mm512_set1_epi8(static_cast<char>(0x80));
     __m512i acc[kBlockRows];
     for (auto& a : acc) a = _mm512_setzero_si512();
@@ -177,83 +177,81 @@ struct Avx512VnniDots {
     }
     __m512i v = _mm512_add_epi32(_mm512_unpacklo_epi32(u[0], u[1]), _mm512_unpackhi_epi32(u[0], u[1]));
     v = _mm512_add_epi32(_mm512_unpacklo_epi64(v, v), _mm512_unpackhi_epi64(v, v));
-    // 128-bit lane j: [row j, row 4 + j, row j, row 4 + j].
-    alignas(64) std::int32_t lanes[16];
-    _mm512_store_si512(lanes, v);
-    for (int j = 0; j < 4; ++j) {
-      out[j] = lanes[4 * j] - offsets[j];
-      out[4 + j] = lanes[4 * j + 1] - offsets[4 + j];
-    }
+    // 128-bit lane j: [row j, row 4 + j, row j, row 4 + j]; rows 0-7 gathered into the low 256 bits.
+    const __m512i order = _mm512_setr_epi32(0, 4, 8, 12, 1, 5, 9, 13, 0, 0, 0, 0, 0, 0, 0, 0);
+    const __m256i sums = _mm512_castsi512_si256(_mm512_permutexvar_epi32(order, v));
+    const __m256i corrected = _mm256_sub_epi32(sums, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(offsets)));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(out), corrected);
   }
 };
 
 #endif
 
-// y rows of one block: float(dot_0) * (s_w0 * s_x0) [+ float(dot_1) * (s_w1 * s_x1)] + bias. A
-// full block runs as fixed-length loops the compiler turns into 8-lane vector code on the wide
-// paths (the same IEEE operations per row, so the same bits as the scalar tail).
-__attribute__((always_inline)) inline void store_block(const PackedInt8Matrix& w, int row0,
-                                                       const std::int32_t (&dots)[kMaxInt8Groups][kBlockRows],
-                                                       const float* sx, const float* bias, float* y) noexcept {
-  const int n = std::min(kBlockRows, w.rows() - row0);
-  if (n == kBlockRows) {
-    float v[kBlockRows];
-    const float* s0 = w.scales(0) + row0;
-    for (int r = 0; r < kBlockRows; ++r) v[r] = static_cast<float>(dots[0][r]) * (s0[r] * sx[0]);
-    if (w.group_count() > 1) {
-      const float* s1 = w.scales(1) + row0;
-      for (int r = 0; r < kBlockRows; ++r) v[r] = v[r] + static_cast<float>(dots[1][r]) * (s1[r] * sx[1]);
-    }
-    for (int r = 0; r < kBlockRows; ++r) y[row0 + r] = v[r] + bias[row0 + r];
-    return;
-  }
-  for (int r = 0; r < n; ++r) {
-    const int row = row0 + r;
-    float v = static_cast<float>(dots[0][r]) * (w.scales(0)[row] * sx[0]);
-    for (int g = 1; g < w.group_count(); ++g) v = v + static_cast<float>(dots[g][r]) * (w.scales(g)[row] * sx[g]);
-    y[row] = v + bias[row];
-  }
-}
-
-// All vectors' products, block by block (each block read from memory once, then from cache).
+// All vectors' products, block by block (each block read from memory once, then from cache). The
+// pass over the weights only sums: each block's int32 dot products go to the vector's scratch, and
+// the fp32 epilogue runs afterwards over all rows at once (off the stream, and vectorised).
 template <class Kernel>
-__attribute__((always_inline)) inline void int8_body(const PackedInt8Matrix& w, const std::int8_t* const* xqs,
+__attribute__((always_inline)) inline void int8_body(const PackedInt8Matrix& w, std::int8_t* const* xqs,
                                                      const float (*sxs)[kMaxInt8Groups], int count, const float* bias,
                                                      float* const* ys) noexcept {
   const std::size_t block_bytes = static_cast<std::size_t>(w.chunks()) * kChunkBytes;
+  const std::size_t dots_offset = static_cast<std::size_t>(round_up(w.padded_cols(), 64));
+  const int padded_rows = w.padded_rows();
+  auto dots_of = [&](int v, int g) {
+    return reinterpret_cast<std::int32_t*>(xqs[v] + dots_offset) + static_cast<std::size_t>(g) * padded_rows;
+  };
   for (int block = 0; block < w.row_blocks(); ++block) {
     const int row0 = block * kBlockRows;
     const std::int8_t* block_data = w.data() + block * block_bytes;
     for (int v = 0; v < count; ++v) {
-      std::int32_t dots[kMaxInt8Groups][kBlockRows];
       for (int g = 0; g < w.group_count(); ++g) {
         const Int8Group& group = w.group(g);
         Kernel::dots(block_data + static_cast<std::size_t>(group.q_column / kInt8Lanes) * kChunkBytes, group.chunks(),
-                     xqs[v] + group.q_column, w.offset_sums(g) + row0, v == 0, dots[g]);
+                     xqs[v] + group.q_column, w.offset_sums(g) + row0, v == 0, dots_of(v, g) + row0);
       }
-      store_block(w, row0, dots, sxs[v], bias, ys[v]);
+    }
+  }
+  // y[r] = float(dot_0) * (s_w0 * s_x0) [+ float(dot_1) * (s_w1 * s_x1)] + bias, row by row (the
+  // same IEEE operations in the same order on every path, vectorised or not).
+  const int rows = w.rows();
+  for (int v = 0; v < count; ++v) {
+    float* __restrict y = ys[v];
+    const std::int32_t* __restrict d0 = dots_of(v, 0);
+    const float* __restrict s0 = w.scales(0);
+    const float sx0 = sxs[v][0];
+    if (w.group_count() > 1) {
+      const std::int32_t* __restrict d1 = dots_of(v, 1);
+      const float* __restrict s1 = w.scales(1);
+      const float sx1 = sxs[v][1];
+      for (int r = 0; r < rows; ++r) {
+        const float a = static_cast<float>(d0[r]) * (s0[r] * sx0);
+        const float b = static_cast<float>(d1[r]) * (s1[r] * sx1);
+        y[r] = (a + b) + bias[r];
+      }
+    } else {
+      for (int r = 0; r < rows; ++r) y[r] = static_cast<float>(d0[r]) * (s0[r] * sx0) + bias[r];
     }
   }
 }
 
-void int8_portable(const PackedInt8Matrix& w, const std::int8_t* const* xqs, const float (*sxs)[kMaxInt8Groups],
+void int8_portable(const PackedInt8Matrix& w, std::int8_t* const* xqs, const float (*sxs)[kMaxInt8Groups],
                    int count, const float* bias, float* const* ys) noexcept {
   int8_body<PortableDots>(w, xqs, sxs, count, bias, ys);
 }
 
 #ifdef ROBUSTCAP_HAVE_X86_PATHS
-__attribute__((target("avx2"), flatten)) void int8_avx2(const PackedInt8Matrix& w, const std::int8_t* const* xqs,
+__attribute__((target("avx2"), flatten)) void int8_avx2(const PackedInt8Matrix& w, std::int8_t* const* xqs,
                                                const float (*sxs)[kMaxInt8Groups], int count, const float* bias,
                                                float* const* ys) noexcept {
   int8_body<Avx2Dots>(w, xqs, sxs, count, bias, ys);
 }
-__attribute__((target("avx2,avxvnni"), flatten)) void int8_avxvnni(const PackedInt8Matrix& w, const std::int8_t* const* xqs,
+__attribute__((target("avx2,avxvnni"), flatten)) void int8_avxvnni(const PackedInt8Matrix& w, std::int8_t* const* xqs,
                                                           const float (*sxs)[kMaxInt8Groups], int count,
                                                           const float* bias, float* const* ys) noexcept {
   int8_body<AvxVnniDots>(w, xqs, sxs, count, bias, ys);
 }
 __attribute__((target("avx512f,avx512bw,avx512vnni"), flatten)) void int8_avx512vnni(
-    const PackedInt8Matrix& w, const std::int8_t* const* xqs, const float (*sxs)[kMaxInt8Groups], int count,
+    const PackedInt8Matrix& w, std::int8_t* const* xqs, const float (*sxs)[kMaxInt8Groups], int count,
     const float* bias, float* const* ys) noexcept {
   int8_body<Avx512VnniDots>(w, xqs, sxs, count, bias, ys);
 }

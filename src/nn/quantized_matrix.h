@@ -100,6 +100,12 @@ class PackedInt8Matrix {
     return static_cast<std::int64_t>(size() + static_cast<std::size_t>(group_count_) * padded_rows() * 8);
   }
   std::int8_t q(int row, int q_col) const noexcept;
+  // Bytes of the per-product scratch matvec() needs: the quantised input (padded_cols(), rounded
+  // to 64) and the int32 dot products of every row and group.
+  std::size_t scratch_bytes() const noexcept {
+    return static_cast<std::size_t>(round_up(padded_cols_, 64)) +
+           static_cast<std::size_t>(group_count_) * padded_rows() * sizeof(std::int32_t);
+  }
 
  private:
   int rows_ = 0;

@@ -454,12 +454,11 @@ RecurrentNet RecurrentNet::with_precision(Precision precision) const {
   q->step_bytes = step_bytes_of(*q);
   q->layout = m.layout;
   if (precision == Precision::kInt8) {
-    int widest = q->linear1.weight_int8.padded_cols();
-    widest = std::max(widest, q->linear2.weight_int8.padded_cols());
-    for (const auto& layer : q->lstm) widest = std::max(widest, layer.fused_int8.padded_cols());
+    // One scratch for every int8 product of a step (they run one after another).
+    std::size_t widest = std::max(q->linear1.weight_int8.scratch_bytes(), q->linear2.weight_int8.scratch_bytes());
+    for (const auto& layer : q->lstm) widest = std::max(widest, layer.fused_int8.scratch_bytes());
     q->layout.quantised = q->layout.total;
-    q->layout.total += static_cast<std::size_t>(round_up(widest, kLanes * static_cast<int>(sizeof(float))) /
-                                                static_cast<int>(sizeof(float)));
+    q->layout.total += (widest + 63) / 64 * (64 / sizeof(float));
   }
   return RecurrentNet(std::move(q));
 }

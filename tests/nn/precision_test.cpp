@@ -238,14 +238,14 @@ TEST_P(Int8Sizes, MatchesScalarFormulaBitwiseOnEveryPath) {
 
   for (KernelPath path : supported_paths()) {
     SCOPED_TRACE(std::string(to_string(path)));
-    std::vector<std::int8_t> scratch(c.q.padded_cols(), 55);
+    std::vector<std::int8_t> scratch(c.q.scratch_bytes(), 55);
     for (int v = 0; v < kCount; ++v) {
       std::vector<float> y(rows, -1.0f);
       detail::matvec(path, c.q, x[v].data(), c.bias.data(), scratch.data(), y.data());
       ASSERT_TRUE(same_bits(y, want[v])) << "vector " << v;
     }
     std::vector<std::vector<float>> ys(kCount, std::vector<float>(rows, -1.0f));
-    std::vector<std::vector<std::int8_t>> scratches(kCount, std::vector<std::int8_t>(c.q.padded_cols(), 55));
+    std::vector<std::vector<std::int8_t>> scratches(kCount, std::vector<std::int8_t>(c.q.scratch_bytes(), 55));
     std::vector<const float*> xs;
     std::vector<float*> yp;
     std::vector<std::int8_t*> qp;
@@ -267,7 +267,7 @@ TEST_P(Int8Sizes, ErrorAgainstFp32WithinQuantisationBound) {
   const Int8Case c = make_int8_case(rows, cols0, cols1, rng);
   std::vector<float> x = random_vector(c.m.padded_cols(), rng, 1.5f);
   std::vector<float> fp32(rows), int8(rows);
-  std::vector<std::int8_t> scratch(c.q.padded_cols());
+  std::vector<std::int8_t> scratch(c.q.scratch_bytes());
   detail::matvec(KernelPath::kPortable, c.m, x.data(), c.bias.data(), fp32.data());
   detail::matvec(c.q, x.data(), c.bias.data(), scratch.data(), int8.data());
   for (int r = 0; r < rows; ++r) {
