@@ -51,27 +51,32 @@ void EstimatorBatch::run_rows(const MethodWeights& weights, Net n, std::size_t g
   }
 }
 
+template <class Take>
+void EstimatorBatch::run_pending(const MethodWeights& weights, Net n, std::size_t count,
+                                 std::span<Estimator* const> streams, const Take& take) noexcept {
+  const int i = index(n);
+  const auto in_size = static_cast<std::size_t>(net_input_size(n));
+  NetRows& r = rows_[i];
+  std::size_t gathered = 0;
+  for (std::size_t k = 0; k < count; ++k) {
+    if (!take(k)) continue;
+    detail::EstimatorState& s = *streams[k]->state_;
+    if (!s.pending[i]) continue;
+    std::copy_n(s.pending_input[i].begin(), in_size, r.input.begin() + static_cast<std::ptrdiff_t>(gathered * in_size));
+    s.pending[i] = false;
+    r.states[gathered] = &s.nets[i];
+    r.stream[gathered] = static_cast<int>(k);
+    r.deferred[gathered] = 1;
+    ++gathered;
+  }
+  run_rows(weights, n, gathered, streams);
+}
+
 void EstimatorBatch::flush(std::span<Estimator* const> streams) noexcept {
   const std::size_t count = std::min(streams.size(), static_cast<std::size_t>(max_streams_));
   if (count == 0 || streams[0] == nullptr) return;
-  for (const Net n : {Net::kRnn6, Net::kRnn4}) {
-    const int i = index(n);
-    const auto in_size = static_cast<std::size_t>(net_input_size(n));
-    NetRows& r = rows_[i];
-    std::size_t gathered = 0;
-    for (std::size_t k = 0; k < count; ++k) {
-      if (!check_stream(streams, k).ok()) continue;
-      detail::EstimatorState& s = *streams[k]->state_;
-      if (!s.pending[i]) continue;
-      std::copy_n(s.pending_input[i].begin(), in_size, r.input.begin() + static_cast<std::ptrdiff_t>(gathered * in_size));
-      s.pending[i] = false;
-      r.states[gathered] = &s.nets[i];
-      r.stream[gathered] = static_cast<int>(k);
-      r.deferred[gathered] = 1;
-      ++gathered;
-    }
-    run_rows(*streams[0]->weights_, n, gathered, streams);
-  }
+  for (const Net n : {Net::kRnn6, Net::kRnn4})
+    run_pending(*streams[0]->weights_, n, count, streams, [&](std::size_t k) { return check_stream(streams, k).ok(); });
 }
 
 void EstimatorBatch::step(std::span<Estimator* const> streams, std::span<const SensorFrame> frames,
@@ -101,24 +106,8 @@ void EstimatorBatch::step(std::span<Estimator* const> streams, std::span<const S
   const MethodWeights& weights = *streams[0]->weights_;
 
   // Before round 0: deferred steps of streams whose frame steps the same nets first thing.
-  for (const Net n : {Net::kRnn6, Net::kRnn4}) {
-    const int i = index(n);
-    const auto in_size = static_cast<std::size_t>(net_input_size(n));
-    NetRows& r = rows_[i];
-    std::size_t gathered = 0;
-    for (std::size_t k = 0; k < count; ++k) {
-      if (!active_[k]) continue;
-      detail::EstimatorState& s = *streams[k]->state_;
-      if (!s.pending[i] || !s.visual_frame()) continue;
-      std::copy_n(s.pending_input[i].begin(), in_size, r.input.begin() + static_cast<std::ptrdiff_t>(gathered * in_size));
-      s.pending[i] = false;
-      r.states[gathered] = &s.nets[i];
-      r.stream[gathered] = static_cast<int>(k);
-      r.deferred[gathered] = 1;
-      ++gathered;
-    }
-    run_rows(weights, n, gathered, streams);
-  }
+  for (const Net n : {Net::kRnn6, Net::kRnn4})
+    run_pending(weights, n, count, streams, [&](std::size_t k) { return active_[k] && streams[k]->state_->visual_frame(); });
 
   for (int round = 0; round < detail::kFrameRounds; ++round) {
     for (int i = 0; i < kNumNets; ++i) {

@@ -55,6 +55,11 @@ class EstimatorBatch {
   // One nn::step_batch of network n over the gathered rows; scatters the outputs of the rows that
   // are this frame's calls (not the deferred ones).
   void run_rows(const MethodWeights& weights, Net n, std::size_t gathered, std::span<Estimator* const> streams) noexcept;
+  // Runs, as one pass of network n (rnn4 or rnn6), the deferred vision-updater steps of the first
+  // `count` streams that `take(k)` admits.
+  template <class Take>
+  void run_pending(const MethodWeights& weights, Net n, std::size_t count, std::span<Estimator* const> streams,
+                   const Take& take) noexcept;
 
   int max_streams_;
   bool defer_vision_updater_;
