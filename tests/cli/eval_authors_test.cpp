@@ -182,6 +182,31 @@ TEST_F(EvalAuthorsLayout, RefineAddsTheRefinedEntriesAndKeepsTheOnlineOnes) {
   EXPECT_NE(alone.err.find("--refine needs --dataset"), std::string::npos) << alone.err;
 }
 
+// --precision runs the protocol with converted weights: the same entries, figures near the fp32
+// ones but not equal; without --dataset it is refused.
+TEST_F(EvalAuthorsLayout, PrecisionConvertsTheWeightsOfTheProtocolRun) {
+  const fs::path fp32_json = dir_ / "fp32.json", int8_json = dir_ / "int8.json";
+  ASSERT_EQ(eval("aist", kAuthors / "aist", fp32_json).exit_code, 0);
+  const auto r = run_cli_split("eval --dataset aist --data " + (kAuthors / "aist").string() + " --weights " +
+                                   (kData / "reference" / "w64" / "weights.pt").string() + " --body " +
+                                   (kData / "reference" / "smpl_synth.npz").string() + " --regressor " + regressor().string() +
+                                   " --json " + int8_json.string() + " --precision int8",
+                               dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const Json fp32 = Json::parse(slurp(fp32_json)), int8 = Json::parse(slurp(int8_json));
+  ASSERT_EQ(int8["sequences"].size(), fp32["sequences"].size());
+  bool moved = false;
+  for (std::size_t k = 0; k < fp32["sequences"].size(); ++k) {
+    const double a = fp32["sequences"][k]["mpjpe_m"].get<double>(), b = int8["sequences"][k]["mpjpe_m"].get<double>();
+    EXPECT_NEAR(b, a, 0.1 * a) << k;
+    moved = moved || a != b;
+  }
+  EXPECT_TRUE(moved) << "int8 changed no entry";
+  const auto alone = run_cli_split("eval " + fp32_json.string() + " --truth " + fp32_json.string() + " --precision int8", dir_);
+  EXPECT_EQ(alone.exit_code, 2) << alone.err;
+  EXPECT_NE(alone.err.find("--precision needs --dataset"), std::string::npos) << alone.err;
+}
+
 TEST_F(EvalAuthorsLayout, TotalCaptureFirstFrameAndExclusionsBySequenceIndex) {
   const Json got = run_and_compare("totalcapture");
   // Their file already dropped sequences 2, 12, 42: all 42 x 2 views are evaluated, including the
