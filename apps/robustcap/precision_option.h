@@ -17,7 +17,8 @@ inline void add_precision_option(CLI::App& app, std::string& precision) {
   app.add_option("--precision", precision,
                  "Weights of every network step: fp32 = the faithful path (the authors' arithmetic, bit for bit "
                  "the reference); bf16 = weights rounded to bfloat16, fp32 sums (half the memory traffic); int8 = "
-                 "weights quantised per row, activations per step, integer dot products (a quarter). Converted "
+                 "LSTM weights quantised per row, their inputs per step, integer dot products, the input and output "
+                 "layers in bf16 (about a quarter). Converted "
                  "once at load. Default: fp32, or bf16 for a file saved by `import-weights --precision bf16`")
       ->check(CLI::IsMember({"fp32", "bf16", "int8"}));
 }
@@ -30,7 +31,7 @@ inline fusion::MethodWeights load_weights(const std::filesystem::path& path, con
   return weights.with_precision(p);
 }
 
-// The precision a run with `--precision precision` on `weights` (loaded by load_weights) uses.
+// "fp32", "bf16" or "int8": what the networks of `weights` run at (for messages).
 inline std::string precision_name(const fusion::MethodWeights& weights) {
   return std::string(nn::to_string(weights.precision()));
 }
