@@ -444,6 +444,13 @@ fs::path default_weights_path() {
   return fs::path(ROBUSTCAP_SOURCE_DIR) / model;
 }
 
+// 'fp32', 'bf16', 'int8' (the CLI's --precision); anything else raises robustcap.Error.
+nn::Precision precision_of(const std::string& text) {
+  const std::optional<nn::Precision> p = nn::parse_precision(text);
+  if (!p) throw Error(ErrorKind::kValue, "precision: expected 'fp32', 'bf16' or 'int8', got '" + text + "'");
+  return *p;
+}
+
 // weights=None: the bundled model, loaded once and shared while any estimator holds it (the model
 // is immutable; called with the GIL held, so the cache needs no lock).
 WeightsPtr weights_or_default(WeightsPtr weights) {
@@ -805,11 +812,26 @@ void bind(py::module_& m) {
   py::class_<fusion::MethodWeights, WeightsPtr>(m, "Weights",
       "The six networks of the method, loaded once and shared read-only by every Estimator. Widths are read "
       "from the tensor shapes, so the paper's checkpoint and reduced-width weights load alike.")
-      .def(py::init([](const fs::path& path) { return std::make_shared<fusion::MethodWeights>(fusion::MethodWeights::load(path)); }),
-           py::arg("path"),
-           "Weights(path): the authors' PyTorch state dict (.pt, e.g. best_weights.pt) or a .safetensors (robustcap "
-           "import-weights / train), chosen by the extension. Raises robustcap.Error listing every missing, extra "
-           "or misshaped tensor.")
+      .def(py::init([](const fs::path& path, const std::optional<std::string>& precision) {
+             const fusion::MethodWeights loaded = fusion::MethodWeights::load(path);
+             const nn::Precision p = precision ? precision_of(*precision) : loaded.stored_precision();
+             return std::make_shared<fusion::MethodWeights>(loaded.with_precision(p));
+           }),
+           py::arg("path"), py::arg("precision") = py::none(),
+           "Weights(path, precision=None): the authors' PyTorch state dict (.pt, e.g. best_weights.pt) or a "
+           ".safetensors (robustcap import-weights / train), chosen by the extension, with the networks at "
+           "`precision` ('fp32', 'bf16' or 'int8', as the CLI's --precision; None: the file's, fp32 for most). "
+           "Raises robustcap.Error listing every missing, extra or misshaped tensor.")
+      .def(
+          "with_precision",
+          [](const fusion::MethodWeights& w, const std::string& precision) {
+            return std::make_shared<fusion::MethodWeights>(w.with_precision(precision_of(precision)));
+          },
+          py::arg("precision"),
+          "The same networks at 'bf16' or 'int8' (converted once, here); from fp32 weights only.")
+      .def_property_readonly(
+          "precision", [](const fusion::MethodWeights& w) { return std::string(nn::to_string(w.precision())); },
+          "'fp32', 'bf16' or 'int8': the arithmetic the networks run")
       .def_static(
           "from_tensors",
           [](py::handle tensors, const std::string& source) {
@@ -838,7 +860,8 @@ void bind(py::module_& m) {
           },
           "hidden width of each network: {'rnn2': H, 'rnn3': H, ...}")
       .def("__repr__", [](const fusion::MethodWeights& w) {
-        return "<robustcap.Weights " + w.source() + ", " + std::to_string(w.parameter_count()) + " parameters>";
+        return "<robustcap.Weights " + w.source() + ", " + std::to_string(w.parameter_count()) + " parameters, " +
+               std::string(nn::to_string(w.precision())) + ">";
       });
   m.def("default_weights_path", &default_weights_path,
         "Path of the bundled default model (models/default.safetensors): under $ROBUSTCAP_DATA_DIR when set, else "

@@ -132,6 +132,27 @@ def test_authors_pt_checkpoint_matches_cli_run(files):
     assert_same_result(robustcap.run_sequence(files["sensors"], w), files["authors_pt"])
 
 
+@pytest.mark.parametrize("precision", ["bf16", "int8"])
+def test_precision_matches_cli_run(files, weights, precision, tmp_path):
+    """Weights(path, precision=...) and Weights.with_precision run what `robustcap run --precision`
+    writes, bit for bit; the result is near the fp32 one and not equal to it."""
+    out = tmp_path / f"{precision}.npz"
+    cli("run", files["sensors"], "-q", "--precision", precision, "-o", out)
+    w = robustcap.Weights(DEFAULT_MODEL, precision=precision)
+    assert w.precision == precision and weights.precision == "fp32"
+    result = robustcap.run_sequence(files["sensors"], w)
+    assert_same_result(result, out)
+    assert_same_result(robustcap.run_sequence(files["sensors"], weights.with_precision(precision)), out)
+    with np.load(files["default"]) as fp32:
+        assert not np.array_equal(result.pose, fp32["pose"])
+        assert np.abs(result.pose - fp32["pose"]).max() < 0.5
+
+
+def test_unknown_precision_raises():
+    with pytest.raises(robustcap.Error, match="int4"):
+        robustcap.Weights(DEFAULT_MODEL, precision="int4")
+
+
 REFERENCE = SOURCE_DIR / "tests" / "data" / "reference"
 
 
