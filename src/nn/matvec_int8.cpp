@@ -266,7 +266,10 @@ void quantise_groups(const PackedInt8Matrix& w, const float* x, std::int8_t* xq,
 
 }  // namespace
 
-float quantise_symmetric(const float* x, int n, std::int8_t* q, int padded_n) noexcept {
+// Cloned per instruction set (ifunc): every op is exact (max, a multiply, the round trick, a
+// conversion), so each clone gives the same bytes, and the 30 quantisations of a paper-width step
+// run 8-16 wide (six nets' int8 step, BM_PaperNetsStep: 1.34-1.41 -> 1.29-1.31 ms, alternating runs).
+__attribute__((target_clones("avx512f", "avx2", "default"))) float quantise_symmetric(const float* x, int n, std::int8_t* q, int padded_n) noexcept {
   float max_abs = 0.0f;
   for (int i = 0; i < n; ++i) {
     const float a = std::fabs(x[i]);
