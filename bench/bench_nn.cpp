@@ -14,12 +14,14 @@
 #include <cstdlib>
 #include <map>
 #include <memory>
+#include <utility>
 #include <vector>
 
 #include "memory_floor.h"
 #include "nn/matvec.h"
 #include "nn/packed_matrix.h"
 #include "nn/quantized_matrix.h"
+#include "nn/recurrent_net_impl.h"
 #include "robustcap/nn/block_shape.h"
 #include "robustcap/nn/kernel_path.h"
 #include "robustcap/nn/precision.h"
@@ -163,6 +165,41 @@ void BM_PaperNetsStep(benchmark::State& state, KernelPath path, Precision precis
   report(state, paper_step_bytes(precision), timer);
 }
 
+// The floor read where the step's weights lie: a read-sum over each matrix of the six nets in step
+// order (linear1, the LSTM layers, linear2), in `precision`'s packed form. Against the contiguous
+// floor of the same bytes it shows whether the layout (separate matrices, their pages) costs
+// anything; against BM_PaperNetsStep, what the kernels cost beyond reading their weights.
+void BM_PaperNetsWeightsReadSum(benchmark::State& state, Precision precision) {
+  const auto& nets = paper_nets(precision);
+  std::vector<std::pair<const float*, std::size_t>> spans;  // float views of the bytes, 512-byte multiples
+  std::int64_t bytes = 0;
+  const auto add = [&](const void* p, std::size_t b) {
+    spans.push_back({static_cast<const float*>(p), b / sizeof(float) / 128 * 128});
+    bytes += static_cast<std::int64_t>(b);
+  };
+  for (const auto& n : nets) {
+    const auto& m = n.net.impl();
+    const auto linear = [&](const robustcap::nn::detail::LinearLayer& l) {
+      if (l.precision == Precision::kFp32) add(l.weight.data(), l.weight.size() * sizeof(float));
+      else add(l.weight_bf16.data(), l.weight_bf16.size() * sizeof(std::uint32_t));
+    };
+    linear(m.linear1);
+    for (const auto& l : m.lstm) {
+      if (precision == Precision::kFp32) add(l.fused.data(), l.fused.size() * sizeof(float));
+      else if (precision == Precision::kBf16) add(l.fused_bf16.data(), l.fused_bf16.size() * sizeof(std::uint32_t));
+      else add(l.fused_int8.data(), l.fused_int8.size());
+    }
+    linear(m.linear2);
+  }
+  LoopTimer timer;
+  for (auto _ : state) {
+    float sum = 0;
+    for (const auto& [p, n] : spans) sum += robustcap::bench::stream_sum_prefetched(p, n);
+    benchmark::DoNotOptimize(sum);
+  }
+  report(state, bytes, timer);
+}
+
 // The floor's two read-sums of as many bytes as BM_PaperNetsStep streams, on their own (its
 // floor_ratio is against the faster one, so the slower one shows how much the prefetch gains).
 void BM_MemoryStreamFloor(benchmark::State& state, float (*read_sum)(const float*, std::size_t)) {
@@ -231,6 +268,9 @@ BENCHMARK_CAPTURE(BM_LstmStep, best, robustcap::nn::best_kernel_path())
 BENCHMARK(BM_Matvec)->ArgsProduct({{0, 1, 2}, {60, 240}, {1024, 4096}})->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_LstmStep, portable, KernelPath::kPortable)->Arg(1280)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_LstmStepBatch)->Args({1280, 1})->Args({1280, 4})->Args({1280, 16})->Unit(benchmark::kMicrosecond);
+BENCHMARK_CAPTURE(BM_PaperNetsWeightsReadSum, fp32, Precision::kFp32)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PaperNetsWeightsReadSum, bf16, Precision::kBf16)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_PaperNetsWeightsReadSum, int8, Precision::kInt8)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_MemoryStreamFloor, plain, &robustcap::bench::stream_sum)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_MemoryStreamFloor, page_prefetch, &robustcap::bench::stream_sum_prefetched)
     ->Unit(benchmark::kMillisecond);
