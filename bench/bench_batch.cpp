@@ -17,7 +17,6 @@
 #include <cstdint>
 #include <map>
 #include <memory>
-#include <mutex>
 #include <random>
 #include <span>
 #include <vector>
@@ -37,17 +36,9 @@ constexpr int kSequencesPerThread = nn::kMaxStepBatch;
 constexpr int kFramesPerSequence = 120;
 
 struct Shared {
-  fusion::MethodWeights fp32 = fusion::MethodWeights::from_tensors(bench::paper_tensors(), "random paper-width weights");
+  const fusion::MethodWeights& fp32 = bench::paper_weights();
   body::BodyModel body = body::BodyModel::default_body();
-  std::map<nn::Precision, fusion::MethodWeights> converted;
-  std::mutex mutex;
-  const fusion::MethodWeights& weights(nn::Precision p) {
-    if (p == nn::Precision::kFp32) return fp32;
-    const std::lock_guard lock(mutex);
-    auto it = converted.find(p);
-    if (it == converted.end()) it = converted.emplace(p, fp32.with_precision(p)).first;
-    return it->second;
-  }
+  const fusion::MethodWeights& weights(nn::Precision p) const { return bench::paper_weights(p); }
 };
 Shared& shared() {
   static Shared s;

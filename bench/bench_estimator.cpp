@@ -12,7 +12,6 @@
 
 #include <cmath>
 #include <cstdint>
-#include <map>
 #include <memory>
 #include <random>
 #include <vector>
@@ -28,15 +27,9 @@ namespace {
 using namespace robustcap;
 
 struct Shared {
-  fusion::MethodWeights weights = fusion::MethodWeights::from_tensors(bench::paper_tensors(), "random paper-width weights");
+  const fusion::MethodWeights& weights = bench::paper_weights();
   body::BodyModel body = body::BodyModel::default_body();
-  std::map<nn::Precision, fusion::MethodWeights> converted;  // made on first use
-  const fusion::MethodWeights& at(nn::Precision precision) {
-    if (precision == nn::Precision::kFp32) return weights;
-    auto it = converted.find(precision);
-    if (it == converted.end()) it = converted.emplace(precision, weights.with_precision(precision)).first;
-    return it->second;
-  }
+  const fusion::MethodWeights& at(nn::Precision precision) const { return bench::paper_weights(precision); }
 };
 Shared& shared() {
   static Shared s;

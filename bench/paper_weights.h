@@ -3,12 +3,15 @@
 // that need a full-size checkpoint (PyTorch-like init scale 1/sqrt(fan_in), fixed seed).
 #include <cmath>
 #include <cstdint>
+#include <map>
+#include <mutex>
 #include <random>
 #include <string>
 #include <vector>
 
 #include "robustcap/fusion/method_weights.h"
 #include "robustcap/io/tensor.h"
+#include "robustcap/nn/precision.h"
 
 namespace robustcap::bench {
 
@@ -52,6 +55,19 @@ inline io::TensorMap paper_tensors(std::uint32_t seed = 1234) {
     }
   }
   return m;
+}
+
+// The paper_tensors() weights, made once per process, and their bf16 and int8 conversions, made
+// on first use (thread-safe): what the benchmarks step.
+inline const fusion::MethodWeights& paper_weights(nn::Precision precision = nn::Precision::kFp32) {
+  static const fusion::MethodWeights fp32 = fusion::MethodWeights::from_tensors(paper_tensors(), "random paper-width weights");
+  if (precision == nn::Precision::kFp32) return fp32;
+  static std::mutex mutex;
+  static std::map<nn::Precision, fusion::MethodWeights> converted;
+  const std::lock_guard lock(mutex);
+  auto it = converted.find(precision);
+  if (it == converted.end()) it = converted.emplace(precision, fp32.with_precision(precision)).first;
+  return it->second;
 }
 
 }  // namespace robustcap::bench
