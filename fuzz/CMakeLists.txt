@@ -5,6 +5,7 @@
 # mutations (label "fuzz").
 set(data ${PROJECT_SOURCE_DIR}/tests/data)
 set(robustcap_fuzz_packet_seeds ${CMAKE_CURRENT_SOURCE_DIR}/corpus/packet)
+set(robustcap_fuzz_slimevr_seeds ${CMAKE_CURRENT_SOURCE_DIR}/corpus/slimevr)
 set(robustcap_fuzz_npy_seeds ${data}/io/f4_v1.npy ${data}/io/f4_v2.npy ${data}/io/f4_v3.npy
     ${data}/io/f4_native_order.npy ${data}/io/broken_truncated.npy ${data}/io/broken_shape.npy)
 set(robustcap_fuzz_npz_seeds ${data}/io/all_dtypes.npz ${data}/io/all_dtypes_compressed.npz ${data}/io/zip64.npz
@@ -24,11 +25,11 @@ set(robustcap_fuzz_asf_amc_seeds ${data}/motion/tiny.asf ${data}/motion/tiny.amc
 
 set(ROBUSTCAP_FUZZ_MUTATIONS 20000 CACHE STRING "Mutations per CTest fuzz run (without libFuzzer)")
 
-foreach(name packet npy npz recording take safetensors torch_checkpoint numpy_pickle bvh asf_amc)
+foreach(name packet slimevr npy npz recording take safetensors torch_checkpoint numpy_pickle bvh asf_amc)
   set(target fuzz_${name})
   add_executable(${target} ${name}_fuzz.cpp)
   target_include_directories(${target} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-  if(name STREQUAL "packet" OR name STREQUAL "take")
+  if(name STREQUAL "packet" OR name STREQUAL "slimevr" OR name STREQUAL "take")
     target_link_libraries(${target} PRIVATE robustcap::live)
   elseif(name STREQUAL "recording")
     target_link_libraries(${target} PRIVATE robustcap::fusion)

@@ -4,7 +4,7 @@
 #
 #   scripts/fuzz.sh [SECONDS] [TARGET...]
 #
-# SECONDS: time per target (default 60). TARGET: packet, npy, npz, recording, take, safetensors,
+# SECONDS: time per target (default 60). TARGET: packet, slimevr, npy, npz, recording, take, safetensors,
 # torch_checkpoint, numpy_pickle, bvh, asf_amc (default all). Each target starts from its seeds (fuzz/CMakeLists.txt) plus what
 # earlier runs found (build-fuzz/corpus/TARGET). A crash, hang, leak or sanitizer report stops that
 # target, leaves the input in build-fuzz/crashes/ and makes the script exit 1 after the others ran.
@@ -19,7 +19,7 @@ if ! [[ $seconds =~ ^[0-9]+$ ]]; then
 fi
 shift || true
 targets=("$@")
-((${#targets[@]})) || targets=(packet npy npz recording take safetensors torch_checkpoint numpy_pickle bvh asf_amc)
+((${#targets[@]})) || targets=(packet slimevr npy npz recording take safetensors torch_checkpoint numpy_pickle bvh asf_amc)
 
 command -v clang++ > /dev/null || { echo "fuzz: clang++ is missing (scripts/setup.sh installs it)" >&2; exit 2; }
 build_dir=${ROBUSTCAP_FUZZ_BUILD_DIR:-build-fuzz}

@@ -22,7 +22,7 @@ namespace robustcap::cli {
 namespace {
 
 struct ServeArgs {
-  std::string weights, body, calibration, origin = "start", precision;
+  std::string weights, body, calibration, origin = "start", precision, sensors;
   std::vector<float> vmc_offset;
   live::ServerOptions server;
   int max_subjects = 4;
@@ -42,6 +42,7 @@ int run_serve(ServeArgs& args) {
   const body::BodyModel body = args.body.empty() ? body::BodyModel::default_body() : body::BodyModel::load_smpl_npz(args.body);
   std::optional<live::Calibration> calibration;
   if (!args.calibration.empty()) calibration = live::load_calibration(args.calibration);
+  if (!args.sensors.empty()) args.server.sensors = live::load_sensor_assignments(args.sensors);
   args.server.output_frame.origin = output_origin(args.origin);
   if (!args.vmc_offset.empty()) args.server.vmc.offset = math::Vec3f(args.vmc_offset[0], args.vmc_offset[1], args.vmc_offset[2]);
   live::EngineOptions engine;
@@ -56,6 +57,9 @@ int run_serve(ServeArgs& args) {
               args.server.vmc_target.empty() ? "off" : args.server.vmc_target.c_str(),
               args.server.record_path.empty() ? "off" : args.server.record_path.c_str(), args.origin.c_str(),
               args.server.output_frame.face_forward ? ", facing +Z" : "");
+  if (server.slimevr_port() >= 0)
+    std::printf("serve: slimevr %s:%d, %zu sensors assigned%s\n", host.c_str(), server.slimevr_port(), args.server.sensors.size(),
+                args.server.sensors.empty() ? " (none: pass --sensors FILE; /stats lists the trackers' sensor ids)" : "");
   std::fflush(stdout);
   if (args.duration_s > 0) {
     timespec timeout{static_cast<time_t>(args.duration_s), static_cast<long>((args.duration_s - static_cast<time_t>(args.duration_s)) * 1e9)};
@@ -134,6 +138,22 @@ const CommandRegistration registration("serve", 60, [](CLI::App& app) -> RunFunc
                  "/take); `robustcap take list DIR` lists them, `robustcap take export` turns one into a sensor file, "
                  "a result, BVH and AMASS motion. Each take starts the subjects afresh")
       ->excludes("--record");
+  app.add_option("--slimevr-port", args->server.slimevr_port,
+                 "Act as the SlimeVR server towards SlimeVR trackers on this UDP port (6969 is the one the trackers "
+                 "look for; -1: off). They find it by broadcast, so give --bind 0.0.0.0 (docs/sensors.md)")
+      ->capture_default_str();
+  app.add_option("--sensors", args->sensors,
+                 "Sensors file: which sensor (source, id) sits on which body site (docs/sensors.md)")
+      ->check(CLI::ExistingFile);
+  app.add_option("--keypoint-max-age-s", args->server.sensor_hub.keypoint_max_age_s,
+                 "With --slimevr-port: keypoints older than this count as confidence 0 (IMU only)")
+      ->capture_default_str();
+  app.add_option("--imu-hold-s", args->server.sensor_hub.hold_after_s,
+                 "With --slimevr-port: a sensor silent longer than this is held (its last reading repeated)")
+      ->capture_default_str();
+  app.add_option("--imu-missing-s", args->server.sensor_hub.missing_after_s,
+                 "With --slimevr-port: a sensor silent longer than this is reported missing")
+      ->capture_default_str();
   app.add_option("--max-subjects", args->max_subjects, "Subject ids 0..N-1, one estimator each on the shared weights")
       ->capture_default_str();
   app.add_option("--max-packet-bytes", args->server.max_packet_bytes, "Larger packets are dropped and counted")

@@ -156,7 +156,8 @@ std::size_t format_unity_frame(const PoseFrame& f, const Vec3f& p_model_origin, 
 }
 
 void ServerOptions::validate() const {
-  for (const auto& [name, port] : {std::pair{"udp_port", udp_port}, {"http_port", http_port}, {"unity_port", unity_port}})
+  for (const auto& [name, port] : {std::pair{"udp_port", udp_port}, {"http_port", http_port}, {"unity_port", unity_port},
+                                   {"slimevr_port", slimevr_port}})
     if (port < -1 || port > 65535)
       throw Error(ErrorKind::kValue, std::string("ServerOptions.") + name + ": expected -1 (off), 0 (any) or 1..65535, got " +
                                          std::to_string(port));
@@ -170,6 +171,8 @@ void ServerOptions::validate() const {
   if (!record_path.empty() && !record_dir.empty())
     throw Error(ErrorKind::kValue, "--record and --record-dir: expected one of them, got both");
   if (!vmc_target.empty()) (void)parse_endpoint(vmc_target, "--vmc");
+  slimevr.validate();
+  sensor_hub.validate();
 }
 
 struct Server::Impl {
@@ -202,12 +205,19 @@ struct Server::Impl {
   std::optional<CalibrationFlow> calibration_flow;  // under process_mutex
   std::string calibration_error;                    // a finished calibration that could not be saved
 
-  int udp_fd = -1, vmc_fd = -1, unity_fd = -1;
-  int udp_bound = -1, http_bound = -1, unity_bound = -1;
+  int udp_fd = -1, vmc_fd = -1, unity_fd = -1, slimevr_fd = -1;
+  int udp_bound = -1, http_bound = -1, unity_bound = -1, slimevr_bound = -1;
   sockaddr_in vmc_addr{};
   mg_context* http = nullptr;
   std::atomic<bool> running{false};
-  std::thread udp_thread, unity_thread;
+  std::thread udp_thread, unity_thread, slimevr_thread;
+
+  // SlimeVR trackers and the sensor hub (slimevr_port >= 0), under hub_mutex; never locked while
+  // process_mutex is held (submit notes keypoint arrivals in an atomic instead).
+  mutable std::mutex hub_mutex;
+  std::optional<SensorHub> hub;
+  std::optional<SlimeVrLink> slimevr;
+  std::atomic<std::int64_t> keypoints_arrived_ns{0};  // newest keypoints of the hub's subject
 
   std::mutex clients_mutex;  // viewers (civetweb connections) and Unity sockets
   std::set<mg_connection*> viewers;
@@ -218,6 +228,10 @@ struct Server::Impl {
        ServerOptions so)
       : weights(w), body(b), options(std::move(so)), engine(w, b, std::move(c), std::move(eo)) {
     options.validate();
+    if (options.slimevr_port >= 0) {
+      hub.emplace(options.sensor_hub, options.sensors);
+      slimevr.emplace(*hub, options.slimevr, &Impl::send_slimevr, this);
+    }
     output_frames.reserve(static_cast<std::size_t>(engine.options().max_subjects));
     for (int k = 0; k < engine.options().max_subjects; ++k) output_frames.emplace_back(body, options.output_frame);
   }
@@ -238,6 +252,9 @@ struct Server::Impl {
       return st;
     }
     if (recording) recording->write_input(bytes);
+    if (hub && (packet.type == PacketType::kKeypoints || packet.type == PacketType::kAuthorsFrame) &&
+        packet.subject == options.sensor_hub.subject && any_visible(packet.keypoints))
+      keypoints_arrived_ns.store(steady_ns(), std::memory_order_relaxed);
     if (calibration_flow && packet.type == PacketType::kImu && packet.imu.kind == ImuFrameKind::kInertial &&
         packet.subject == 0) {
       advance_calibration();
@@ -353,6 +370,100 @@ struct Server::Impl {
         }
       }
     }
+  }
+
+  static bool any_visible(const Keypoints& k) noexcept {
+    for (const auto& p : k)
+      if (p[2] > 0) return true;
+    return false;
+  }
+
+  static bool send_slimevr(void* self, const UdpPeer& to, std::span<const std::uint8_t> bytes) noexcept {
+    const Impl* s = static_cast<const Impl*>(self);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_addr.s_addr = htonl(to.ip);
+    a.sin_port = htons(to.port);
+    return ::sendto(s->slimevr_fd, bytes.data(), bytes.size(), MSG_DONTWAIT, reinterpret_cast<const sockaddr*>(&a), sizeof a) ==
+           static_cast<ssize_t>(bytes.size());
+  }
+
+  // The SlimeVR thread: datagrams in (answered by the link), keep-alives out, and the hub's steps
+  // submitted as inertial IMU packets. Polls every 2 ms: the steps' times lie on the hub's grid
+  // whatever the wake-up jitter.
+  void slimevr_loop() {
+    std::array<std::uint8_t, 2048> buffer;
+    std::array<std::uint8_t, 512> step_bytes;
+    Packet step_packet, expiry;
+    std::int64_t keypoints_noted_ns = 0;
+    pollfd p{slimevr_fd, POLLIN, 0};
+    while (running.load()) {
+      if (::poll(&p, 1, 2) > 0 && (p.revents & POLLIN)) {
+        for (;;) {
+          sockaddr_in from{};
+          socklen_t from_size = sizeof from;
+          const ssize_t n = ::recvfrom(slimevr_fd, buffer.data(), buffer.size(), MSG_DONTWAIT,
+                                       reinterpret_cast<sockaddr*>(&from), &from_size);
+          if (n < 0) break;
+          const UdpPeer peer{ntohl(from.sin_addr.s_addr), ntohs(from.sin_port)};
+          std::lock_guard lock(hub_mutex);
+          slimevr->receive(peer, std::span<const std::uint8_t>(buffer.data(), static_cast<std::size_t>(n)), steady_ns());
+        }
+      }
+      const std::int64_t now = steady_ns();
+      for (;;) {
+        bool expire = false;
+        StepResult r;
+        {
+          std::lock_guard lock(hub_mutex);
+          slimevr->keep_alive(now);
+          const std::int64_t kp = keypoints_arrived_ns.load(std::memory_order_relaxed);
+          if (kp != keypoints_noted_ns) {
+            keypoints_noted_ns = kp;
+            hub->note_keypoints(kp);
+          }
+          r = hub->step(now, step_packet, expire);
+        }
+        if (expire) submit_expired_keypoints(expiry, now, step_bytes);
+        if (r == StepResult::kNotDue) break;
+        if (r != StepResult::kStep) continue;
+        const std::size_t n = encode_imu_binary(step_packet, step_bytes);
+        if (n) (void)submit(std::span<const std::uint8_t>(step_bytes.data(), n));
+      }
+    }
+  }
+
+  // The hub's subject's keypoints with confidence 0 (where they were: the points must stay apart,
+  // engine.h), as a keypoint packet, so a recording replays the switch to IMU only.
+  void submit_expired_keypoints(Packet& p, std::int64_t now, std::span<std::uint8_t> bytes) noexcept {
+    {
+      std::lock_guard lock(process_mutex);
+      p.keypoints = engine.sensor_frame(options.sensor_hub.subject).kp2d;
+    }
+    for (auto& k : p.keypoints) k[2] = 0.0f;
+    p.type = PacketType::kKeypoints;
+    p.subject = static_cast<std::uint16_t>(options.sensor_hub.subject);
+    p.t_ns = now;
+    const std::size_t n = encode_keypoints_binary(p, bytes);
+    if (n) (void)submit(std::span<const std::uint8_t>(bytes.data(), n));
+  }
+
+  nlohmann::json sensors_json(std::int64_t now) const {
+    nlohmann::json sensors = nlohmann::json::array();
+    for (const SensorHealth& h : hub->health(now)) {
+      nlohmann::json j = {{"source", to_string(h.source)},
+                          {"id", h.id},
+                          {"site", h.imu >= 0 ? nlohmann::json(body::imu_name(h.imu)) : nlohmann::json(nullptr)},
+                          {"readings", h.readings},
+                          {"rate_hz", h.rate_hz},
+                          {"age_ms", h.age_s >= 0 ? nlohmann::json(h.age_s * 1e3) : nlohmann::json(nullptr)},
+                          {"state", to_string(h.state)},
+                          {"battery", h.has_battery ? nlohmann::json(h.battery_fraction) : nlohmann::json(nullptr)},
+                          {"battery_volts", h.has_battery ? nlohmann::json(h.battery_volts) : nlohmann::json(nullptr)},
+                          {"signal_dbm", h.has_signal ? nlohmann::json(h.signal_dbm) : nlohmann::json(nullptr)}};
+      sensors.push_back(std::move(j));
+    }
+    return sensors;
   }
 
   std::string stats_line() const {
@@ -606,7 +717,7 @@ struct Server::Impl {
     nlohmann::json subjects = nlohmann::json::array();
     for (int s = 0; s < engine.options().max_subjects; ++s)
       if (engine.frames(s) > 0) subjects.push_back({{"subject", s}, {"frames", engine.frames(s)}});
-    return {{"received", counters.received.load()},
+    nlohmann::json j = {{"received", counters.received.load()},
             {"accepted", counters.accepted.load()},
             {"poses", counters.poses.load()},
             {"dropped", {{"oversize", counters.dropped_oversize.load()},
@@ -619,6 +730,16 @@ struct Server::Impl {
             {"recording_write_errors", recording ? recording->write_errors() : 0},
             {"uptime_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count()},
             {"max_packet_bytes", options.max_packet_bytes}};
+    if (hub) {
+      std::lock_guard lock(hub_mutex);
+      const std::int64_t now = steady_ns();
+      j["sensors"] = sensors_json(now);
+      j["sensor_steps"] = {{"steps", hub->steps()}, {"waiting", hub->steps_waiting()}, {"skipped", hub->steps_skipped()},
+                           {"readings_dropped", hub->readings_dropped()}};
+      j["slimevr"] = slimevr->stats_json(now);
+      j["slimevr"]["port"] = slimevr_bound;
+    }
+    return j;
   }
 };
 
@@ -637,6 +758,10 @@ void Server::start() {
     s.udp_fd = bind_socket(SOCK_DGRAM, o.bind_address, o.udp_port, "--udp-port");
     ::setsockopt(s.udp_fd, SOL_SOCKET, SO_RCVBUF, &o.udp_receive_buffer_bytes, sizeof o.udp_receive_buffer_bytes);
     s.udp_bound = bound_port(s.udp_fd);
+  }
+  if (o.slimevr_port >= 0) {
+    s.slimevr_fd = bind_socket(SOCK_DGRAM, o.bind_address, o.slimevr_port, "--slimevr-port");
+    s.slimevr_bound = bound_port(s.slimevr_fd);
   }
   if (!o.vmc_target.empty()) {
     const Endpoint vmc = parse_endpoint(o.vmc_target, "--vmc");
@@ -683,6 +808,7 @@ void Server::start() {
   s.running = true;
   if (s.udp_fd >= 0) s.udp_thread = std::thread([&s] { s.udp_loop(); });
   if (s.unity_fd >= 0) s.unity_thread = std::thread([&s] { s.unity_loop(); });
+  if (s.slimevr_fd >= 0) s.slimevr_thread = std::thread([&s] { s.slimevr_loop(); });
 }
 
 void Server::stop() noexcept {
@@ -690,11 +816,12 @@ void Server::stop() noexcept {
   s.running = false;
   if (s.udp_thread.joinable()) s.udp_thread.join();
   if (s.unity_thread.joinable()) s.unity_thread.join();
+  if (s.slimevr_thread.joinable()) s.slimevr_thread.join();
   if (s.http) {
     mg_stop(s.http);
     s.http = nullptr;
   }
-  for (int* fd : {&s.udp_fd, &s.vmc_fd, &s.unity_fd})
+  for (int* fd : {&s.udp_fd, &s.vmc_fd, &s.unity_fd, &s.slimevr_fd})
     if (*fd >= 0) {
       ::close(*fd);
       *fd = -1;
@@ -711,6 +838,7 @@ nlohmann::json Server::take_state() { return impl_->take_state(); }
 int Server::udp_port() const noexcept { return impl_->udp_bound; }
 int Server::http_port() const noexcept { return impl_->http_bound; }
 int Server::unity_port() const noexcept { return impl_->unity_bound; }
+int Server::slimevr_port() const noexcept { return impl_->slimevr_bound; }
 Status Server::submit(std::span<const std::uint8_t> bytes, Transport) noexcept { return impl_->submit(bytes); }
 void Server::start_calibration(std::optional<HoldPose> pose) { impl_->start_calibration(pose); }
 nlohmann::json Server::calibration_state() { return impl_->calibration_state(); }

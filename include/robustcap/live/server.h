@@ -23,6 +23,14 @@
 // in effect first, so that it replays, and exports (take.h), on its own. Refused (409) while a
 // calibration runs; a calibration is refused while a take records.
 //
+// SlimeVR (slimevr_port >= 0): one more thread receives the trackers' datagrams, answers them
+// (slimevr_link.h), and every 1/60 s takes a step from the sensor hub (sensor_hub.h) and submits it
+// as an inertial IMU packet, as if it had arrived on UDP (so it is recorded and replays like one).
+// Keypoints of subject 0 older than sensor_hub.keypoint_max_age_s are replaced, before the next step,
+// by a keypoint packet of confidence 0. /stats then has "sensors" (per sensor: source, id, site,
+// readings, rate_hz, age_ms, state, battery, battery_volts, signal_dbm), "sensor_steps" and "slimevr"
+// (the link's counters and trackers).
+//
 // HTTP: /stats (JSON counters), /calibration, /take, /ws/viewer (WebSocket: one JSON message per pose), /ws/capture
 // (WebSocket: sensor packets in, any encoding of packets.h), / and /capture (the browser pages).
 #include <atomic>
@@ -37,6 +45,8 @@
 #include "robustcap/live/calibration_flow.h"
 #include "robustcap/live/engine.h"
 #include "robustcap/live/output_frame.h"
+#include "robustcap/live/sensor_hub.h"
+#include "robustcap/live/slimevr_link.h"
 #include "robustcap/live/vmc.h"
 
 namespace robustcap::live {
@@ -64,6 +74,13 @@ struct ServerOptions {
   // origin kCamera for the output before the output frame. The Unity stream keeps the authors'.
   OutputFrameOptions output_frame;
   VmcOptions vmc;                        // scale and offset of the VMC avatar (output frame only)
+  // SlimeVR trackers (slimevr_link.h) on this UDP port: 0 = any free port, -1 = off. The trackers
+  // look for 6969 (slimevr::kDefaultPort) by broadcast, so bind_address must not be loopback for
+  // real trackers. Their readings go through the sensor hub, which makes subject 0's IMU steps.
+  int slimevr_port = -1;
+  SlimeVrOptions slimevr;
+  SensorHubOptions sensor_hub;           // time alignment and expiry limits (sensor_hub.h)
+  SensorAssignments sensors;             // which sensor sits on which site (serve --sensors FILE)
   // Throws robustcap::Error(kValue) naming the field.
   void validate() const;
 };
@@ -102,6 +119,7 @@ class Server {
   int udp_port() const noexcept;
   int http_port() const noexcept;
   int unity_port() const noexcept;
+  int slimevr_port() const noexcept;
 
   // Handles one packet as if it had arrived on `transport`. Never throws.
   Status submit(std::span<const std::uint8_t> bytes, Transport transport) noexcept;
