@@ -17,9 +17,16 @@
 #include <nlohmann/json.hpp>
 
 #include "live/slimevr_tracker_sim.h"
+#include "live/synthetic_imu_rig.h"
+#include "robustcap/fusion/sequence_runner.h"
+#include "robustcap/live/recording.h"
 #include "robustcap/live/sensor_hub.h"
 #include "robustcap/live/server.h"
 #include "robustcap/live/slimevr_link.h"
+#include "robustcap/synth/camera.h"
+#include "robustcap/synth/imu_synthesis.h"
+#include "robustcap/synth/procedural_motion.h"
+#include "robustcap/synth/sensor_synthesis.h"
 #include "support/alloc_counter.h"
 
 namespace robustcap::live {
@@ -660,6 +667,257 @@ TEST(SlimeVrServer, LossReorderingAndBadPacketsAreCountedNotFatal) {
     }
     return 0;
   });
+}
+
+
+// A camera that closes: its keypoints stop, and within keypoint_max_age_s (and one step) the poses
+// are IMU only (confidence 0); a tracker switched off is held, then reported missing, while the
+// others keep the steps (and the poses) going.
+TEST(SlimeVrServer, ClosedCameraGoesImuOnlyWithinTheLimitAndASilentTrackerIsReportedMissing) {
+  const int port = free_udp_port();
+  testing::TrackerFleet fleet(6, static_cast<std::uint16_t>(port), {}, swing);
+  const std::filesystem::path file =
+      std::filesystem::path(ROBUSTCAP_BINARY_DIR) / ("slimevr_expiry_" + std::to_string(::getpid()) + ".rec");
+  ServerOptions o = slimevr_server_options(port, six_sites(fleet_ids(fleet)));
+  o.record_path = file.string();
+  Server server(weights(), model(), Calibration{}, EngineOptions{}, o);
+  server.start();
+  fleet.start();
+  ASSERT_TRUE(wait_for([&] { return server.counters().poses.load() > 10; }, 5.0));
+  auto steady_ns = [] {
+    return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch()).count();
+  };
+  // A camera at 30 Hz for one second.
+  Packet kp;
+  kp.type = PacketType::kKeypoints;
+  for (int n = 0; n < body::kNumLandmarks; ++n) kp.keypoints[n] = {0.02f * (n % 6) - 0.05f, 0.03f * (n / 6) - 0.1f, 0.9f};
+  std::array<std::uint8_t, 512> bytes;
+  for (int k = 0; k < 30; ++k) {
+    kp.sequence = static_cast<std::uint32_t>(k);
+    kp.t_ns = steady_ns();
+    const std::size_t n = encode_keypoints_binary(kp, bytes);
+    ASSERT_TRUE(server.submit(std::span<const std::uint8_t>(bytes.data(), n), Transport::kUdp).ok());
+    std::this_thread::sleep_for(std::chrono::milliseconds(33));
+  }
+  const std::int64_t camera_closed_ns = steady_ns();
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  fleet.with([](auto& s) {
+    s[4]->power_off();  // the head tracker
+    return 0;
+  });
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  const nlohmann::json held = server.stats_json();
+  std::this_thread::sleep_for(std::chrono::milliseconds(600));
+  const nlohmann::json missing = server.stats_json();
+  const std::uint64_t poses_then = server.counters().poses.load();
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const std::uint64_t poses_later = server.counters().poses.load();
+  fleet.stop();
+  server.stop();
+  EXPECT_EQ(held["sensors"][4]["state"], "held") << held["sensors"][4].dump();
+  EXPECT_EQ(missing["sensors"][4]["state"], "missing") << missing["sensors"][4].dump();
+  EXPECT_GT(missing["sensors"][4]["age_ms"].get<double>(), 500.0);
+  EXPECT_EQ(missing["sensors"][3]["state"], "live");
+  EXPECT_GT(poses_later, poses_then + 10);  // the other five keep the body moving
+
+  const Recording recording = read_recording(file);
+  std::filesystem::remove(file);
+  std::vector<std::pair<std::int64_t, float>> poses;  // t_ns, confidence
+  int expiry_packets = 0;
+  for (const Recording::Record& r : recording.records) {
+    if (r.kind == RecordKind::kOutput) {
+      ASSERT_EQ(r.payload.size(), kPoseFrameBytes);
+      PoseFrame f;
+      deserialize_pose_frame(std::span<const std::uint8_t, kPoseFrameBytes>(r.payload.data(), kPoseFrameBytes), f);
+      poses.emplace_back(f.t_ns, f.confidence);
+    } else {
+      Packet p;
+      if (parse_packet(r.payload, p).ok() && p.type == PacketType::kKeypoints && p.keypoints[0][2] == 0.0f) {
+        ++expiry_packets;
+      }
+    }
+  }
+  EXPECT_EQ(expiry_packets, 1);
+  // While the camera ran the poses used it; the first IMU-only pose after it closed came within the
+  // limit and one step, and every later one is IMU only.
+  std::int64_t first_imu_only = -1;
+  bool saw_vision = false;
+  for (const auto& [t, c] : poses) {
+    if (t < camera_closed_ns - 100 * kMs && t > camera_closed_ns - 500 * kMs) saw_vision = saw_vision || c > 0.5f;
+    if (t > camera_closed_ns - 100 * kMs && c == 0.0f && first_imu_only < 0) first_imu_only = t;
+    if (first_imu_only >= 0) {
+      EXPECT_EQ(c, 0.0f) << t;
+    }
+  }
+  EXPECT_TRUE(saw_vision);
+  ASSERT_GE(first_imu_only, 0);
+  // The pose's time is its step's, delay_s before the step ran; the expiry is checked every step.
+  const double after_s = static_cast<double>(first_imu_only - camera_closed_ns) * 1e-9;
+  EXPECT_LE(after_s, o.sensor_hub.keypoint_max_age_s + 1.0 / 60 + 0.005) << after_s;
+  std::printf("camera closed: first IMU-only pose's step time %.0f ms later\n", after_s * 1e3);
+}
+
+// ---- the poses against `robustcap run` ----
+
+// The recording `robustcap run` reads for a synthesised sequence.
+fusion::SensorRecording recording_of(const synth::SensorSequence& s) {
+  fusion::SensorRecording r;
+  r.source = "synthesised";
+  r.frames = s.frames;
+  for (const Mat3f& R : s.imu_ori)
+    for (int k = 0; k < 9; ++k) r.imu_ori.push_back(R(k / 3, k % 3));
+  for (const Vec3f& a : s.imu_acc) r.imu_acc.insert(r.imu_acc.end(), {a.x(), a.y(), a.z()});
+  for (const Vec3f& k : s.kp2d) r.kp2d.insert(r.kp2d.end(), {k.x(), k.y(), k.z()});
+  r.gravity = s.gravity;
+  return r;
+}
+
+synth::SensorSequence synthesised_walk(int frames) {
+  synth::WalkOptions w;
+  w.frames = frames;
+  const motion::Motion m = synth::make_walking_motion(w);
+  std::mt19937_64 rng(11);
+  synth::PosedSequence posed;
+  synth::pose_sequence(model(), m, posed);
+  const synth::Camera cam = synth::random_camera(synth::RandomCameraOptions{}, posed.joints, posed.joints[0], rng);
+  synth::SensorSequence s;
+  synth::synthesize_sensors(model(), m, cam, {}, nullptr, synth::SensorSynthesisOptions{}, rng, s);
+  return s;
+}
+
+struct PoseErrors {
+  double max_angle_deg = 0, mean_angle_deg = 0, max_root_m = 0;
+};
+
+// The sequence's IMUs turned into what six SlimeVR trackers on a calibrated rig would send (each
+// sensor's orientation in its inertial frame and its acceleration in the sensor frame, float32
+// datagrams in the firmware's layout), through the link, the hub and the live engine on a clock the
+// test drives; readings arrive `jitter_ms` (uniform +-) off their frame's time. The poses against
+// run_sequence on the sequence itself (what `robustcap run --live` computes).
+PoseErrors live_against_run(const synth::SensorSequence& seq, double jitter_ms) {
+  std::mt19937_64 rng(5);
+  // A rig whose inertial frame is consistent with the sequence's gravity: camera_R_model is the
+  // camera's camera_R_world.
+  const Mat3f camera_R_inertial = testing::random_rotation(rng);
+  Calibration c;
+  c.camera_R_inertial = camera_R_inertial;
+  c.model_R_inertial = seq.camera.camera_R_world.transpose() * camera_R_inertial;
+  for (int i = 0; i < body::kNumImus; ++i) c.sensor_R_bone[i] = testing::random_rotation(rng);
+  EXPECT_LT((c.gravity_camera() - seq.gravity).norm(), 1e-5f);
+
+  SensorAssignments sites;
+  for (int i = 0; i < body::kNumImus; ++i) sites.push_back({SensorSource::kSlimeVr, "02:5E:00:00:00:0" + std::to_string(i + 1) + "/0", i});
+  SensorHub hub({}, sites);
+  Capture cap;
+  SlimeVrLink link(hub, {}, &Capture::send, &cap);
+  LiveEngine engine(weights(), model(), c);
+  std::array<std::uint64_t, body::kNumImus> number{};
+  for (int i = 0; i < body::kNumImus; ++i) {
+    const UdpPeer peer{0x7f000001, static_cast<std::uint16_t>(41000 + i)};
+    Be h;
+    h.header(3, 0).u32(4).u32(10).u32(2).u32(0).u32(0).u32(0).u32(19).u8(0);
+    for (std::uint8_t m : {0x02, 0x5e, 0x00, 0x00, 0x00}) h.u8(m);
+    h.u8(static_cast<std::uint8_t>(i + 1));
+    link.receive(peer, h.b, 0);
+    link.receive(peer, Be{}.header(15, ++number[i]).u8(0).u8(1).u8(10).b, 0);
+  }
+  const std::int64_t period = 16'666'667, t0 = 1000 * kMs;
+  std::uniform_real_distribution<double> jitter(-jitter_ms, jitter_ms);
+  std::vector<PoseFrame> poses;
+  Packet step, kp;
+  kp.type = PacketType::kKeypoints;
+  PoseFrame pose;
+  HandleResult result;
+  bool expire = false;
+  int next_frame = 0;
+  // The clock moves in 1 ms ticks; frame k's readings arrive at t0 + k period (+ jitter), its
+  // keypoints just before the step of that time is made (a camera frame per IMU frame, as `run`).
+  std::vector<std::int64_t> arrival(static_cast<std::size_t>(seq.frames));
+  for (int k = 0; k < seq.frames; ++k) arrival[k] = t0 + k * period + static_cast<std::int64_t>(jitter(rng) * 1e6);
+  const std::int64_t delay = static_cast<std::int64_t>(hub.options().delay_s * 1e9);
+  int fed = 0;
+  // The hub's grid starts at the first step() call, delay_s behind its clock: at t0 exactly. Ticks of
+  // 1 us from there.
+  for (std::int64_t now = t0 + delay; now < t0 + seq.frames * period + delay; now += 1000) {
+    while (fed < seq.frames && arrival[fed] <= now) {
+      for (int i = 0; i < body::kNumImus; ++i) {
+        const Mat3f& camera_R_bone = seq.imu_ori[fed * body::kNumImus + i];
+        const Mat3f inertial_R_sensor = camera_R_inertial.transpose() * camera_R_bone * c.sensor_R_bone[i].transpose();
+        const Vec4f q = math::matrix_to_quaternion(inertial_R_sensor);
+        const Vec3f acc_sensor = inertial_R_sensor.transpose() * (camera_R_inertial.transpose() * seq.imu_acc[fed * body::kNumImus + i]);
+        const UdpPeer peer{0x7f000001, static_cast<std::uint16_t>(41000 + i)};
+        link.receive(peer, rotation_bytes(++number[i], 0, q), arrival[fed]);
+        link.receive(peer, Be{}.header(4, ++number[i]).f32(acc_sensor.x()).f32(acc_sensor.y()).f32(acc_sensor.z()).u8(0).b, arrival[fed]);
+      }
+      ++fed;
+    }
+    for (StepResult r; (r = hub.step(now, step, expire)) != StepResult::kNotDue;) {
+      if (r != StepResult::kStep) continue;
+      // The step at frame k's time: frame k's keypoints first.
+      const int k = static_cast<int>(std::llround(static_cast<double>(step.t_ns - t0) / static_cast<double>(period)));
+      if (k < 0 || k >= seq.frames) continue;
+      if (k != next_frame) {
+        ADD_FAILURE() << "step for frame " << k << ", expected " << next_frame;
+      }
+      next_frame = k + 1;
+      for (int n = 0; n < body::kNumLandmarks; ++n) {
+        const Vec3f& v = seq.kp2d[k * body::kNumLandmarks + n];
+        kp.keypoints[n] = {v.x(), v.y(), v.z()};
+      }
+      EXPECT_TRUE(engine.handle(kp, pose, result).ok());
+      const Status st = engine.handle(step, pose, result);
+      EXPECT_TRUE(st.ok()) << st.message();
+      if (st.ok() && result == HandleResult::kPose) poses.push_back(pose);
+    }
+  }
+  EXPECT_EQ(static_cast<int>(poses.size()), seq.frames);
+
+  fusion::EstimatorOptions o = fusion::EstimatorOptions::live_values();
+  o.camera_gravity = seq.gravity;
+  fusion::Estimator estimator(weights(), model(), o);
+  fusion::SequenceResult run;
+  fusion::run_sequence(estimator, recording_of(seq), run);
+  PoseErrors e;
+  const int frames = std::min(run.frames, static_cast<int>(poses.size()));
+  double sum = 0;
+  for (int t = 0; t < frames; ++t) {
+    for (int j = 0; j < body::kNumJoints; ++j) {
+      const double a = testing::angle_deg(poses[t].local_rotations[j], run.pose[t * body::kNumJoints + j]);
+      e.max_angle_deg = std::max(e.max_angle_deg, a);
+      sum += a;
+    }
+    e.max_root_m = std::max(e.max_root_m, static_cast<double>((poses[t].p_camera_root - run.p_camera_root[t]).norm()));
+  }
+  e.mean_angle_deg = sum / std::max(1, frames * body::kNumJoints);
+  return e;
+}
+
+// Readings on the step grid: the live path (float32 quaternions on the wire, the calibration's
+// inverse and forward maps, the hub's interpolation at u = 0 or 1) changes the estimator's input by
+// float rounding only (~1e-6 rad), which the networks carry through to well under 1e-3 degrees
+// (measured: max 4e-5 degrees, root 1e-5 m over 240 frames); 0.05 degrees and 1 mm leave room for
+// that and fail on any frame out of step, a frame convention wrong or the acceleration left in the
+// sensor frame.
+TEST(SlimeVrPoses, MatchRunOnTheSameSynthesisedMotion) {
+  const synth::SensorSequence seq = synthesised_walk(240);
+  const PoseErrors e = live_against_run(seq, 0.0);
+  std::printf("on the grid: joint angle max %.4f mean %.5f deg, root max %.2e m\n", e.max_angle_deg, e.mean_angle_deg, e.max_root_m);
+  EXPECT_LT(e.max_angle_deg, 0.05);
+  EXPECT_LT(e.max_root_m, 1e-3);
+}
+
+// Readings +-4 ms off their frame's time (Wi-Fi jitter): the hub then interpolates between two
+// frames, so each input is up to a quarter frame (4 of 16.7 ms) of motion away from the frame `run`
+// sees. Walking turns a forearm at up to ~5 rad/s, a quarter frame of that is ~1.2 degrees at the
+// sensor, which the estimator may pass to a joint at a few degrees at worst, a small fraction on
+// average (measured: max 0.86, mean 0.08 degrees, root 9 mm).
+TEST(SlimeVrPoses, JitteredArrivalsStayNearRun) {
+  const synth::SensorSequence seq = synthesised_walk(240);
+  const PoseErrors e = live_against_run(seq, 4.0);
+  std::printf("jittered +-4 ms: joint angle max %.3f mean %.4f deg, root max %.3f m\n", e.max_angle_deg, e.mean_angle_deg, e.max_root_m);
+  EXPECT_LT(e.mean_angle_deg, 0.3);
+  EXPECT_LT(e.max_angle_deg, 3.0);
+  EXPECT_LT(e.max_root_m, 0.03);
 }
 
 }  // namespace

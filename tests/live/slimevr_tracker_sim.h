@@ -89,6 +89,7 @@ class TrackerSim {
   // Advances to t_s (seconds since the simulation started): reads what arrived, then sends what the
   // firmware would send by now.
   void tick(double t_s) {
+    if (powered_off_) return;
     receive(t_s);
     if (!connected_) {
       if (t_s >= next_handshake_s_) {
@@ -136,6 +137,8 @@ class TrackerSim {
     }
   }
 
+  // Switched off: sends and answers nothing from now on.
+  void power_off() { powered_off_ = true; }
   bool connected() const { return connected_; }
   int handshakes_sent() const { return handshakes_sent_; }
   int disconnects() const { return disconnects_; }
@@ -310,7 +313,7 @@ class TrackerSim {
   int fd_ = -1;
   sockaddr_in server_{};
   std::array<std::uint8_t, 6> mac_{};
-  bool connected_ = false;
+  bool connected_ = false, powered_off_ = false;
   double next_handshake_s_ = 0, last_heard_s_ = 0, next_sensor_info_s_ = 0, next_feature_request_s_ = 0, next_battery_s_ = 0;
   double next_stream_s_ = -1;
   bool has_server_features_ = false;
