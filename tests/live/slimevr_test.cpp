@@ -895,13 +895,13 @@ PoseErrors live_against_run(const synth::SensorSequence& seq, double jitter_ms) 
 // Readings on the step grid: the live path (float32 quaternions on the wire, the calibration's
 // inverse and forward maps, the hub's interpolation at u = 0 or 1) changes the estimator's input by
 // float rounding only (~1e-6 rad), which the networks carry through to well under 1e-3 degrees
-// (measured: max 4e-5 degrees, root 1e-5 m over 240 frames); 0.05 degrees and 1 mm leave room for
+// (measured: max 2e-5 degrees, root 1e-5 m over 240 frames); 0.05 degrees and 1 mm leave room for
 // that and fail on any frame out of step, a frame convention wrong or the acceleration left in the
 // sensor frame.
 TEST(SlimeVrPoses, MatchRunOnTheSameSynthesisedMotion) {
   const synth::SensorSequence seq = synthesised_walk(240);
   const PoseErrors e = live_against_run(seq, 0.0);
-  std::printf("on the grid: joint angle max %.4f mean %.5f deg, root max %.2e m\n", e.max_angle_deg, e.mean_angle_deg, e.max_root_m);
+  std::printf("on the grid: joint angle max %.2e mean %.2e deg, root max %.2e m\n", e.max_angle_deg, e.mean_angle_deg, e.max_root_m);
   EXPECT_LT(e.max_angle_deg, 0.05);
   EXPECT_LT(e.max_root_m, 1e-3);
 }
