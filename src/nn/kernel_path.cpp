@@ -59,7 +59,7 @@ bool kernel_path_supported(KernelPath path) noexcept {
 #if defined(__GNUC__) && defined(__x86_64__)
     // __builtin_cpu_supports also checks that the OS saves the wide registers (XCR0).
     case KernelPath::kAvx2:
-      return __builtin_cpu_supports("avx2");
+      return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
     case KernelPath::kAvx512:
       return __builtin_cpu_supports("avx512f");
     case KernelPath::kAvxVnni:

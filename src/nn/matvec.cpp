@@ -1,14 +1,19 @@
 // The fp32 and bf16 matrix-vector kernels. One body, compiled three times: plain C++ (portable),
 // and with the GCC/Clang vector extension inside functions built for AVX2 and AVX-512F, picked at
-// run time, so the library itself needs no -march flag. The bf16 kernels are the same bodies with
-// a weight load that widens bf16 to fp32 (exact), so they give the fp32 kernels' bits on the
-// bf16-rounded weights. (The int8 kernels are in matvec_int8.cpp.)
+// run time, so the library itself needs no -march flag. The bf16 kernels run the same loops with a
+// weight load that widens bf16 to fp32 (exact) and a fused multiply-add per product, the same on
+// every path. (The int8 kernels are in matvec_int8.cpp.)
 #include "nn/matvec.h"
 
 #include <algorithm>
 #include <bit>
+#include <cmath>
 #include <cstdint>
 #include <cstring>
+
+#if defined(__GNUC__) && defined(__x86_64__)
+#include <immintrin.h>
+#endif
 
 // Bit-identical paths need every product rounded before it is added. GCC contracts a*b+c into an
 // FMA by default even in ISO C++ mode whenever the target has FMA (AVX2, AVX-512), which would
@@ -17,6 +22,11 @@
 #pragma GCC optimize("fp-contract=off")
 #elif defined(__clang__)
 #pragma clang fp contract(off)
+#endif
+// GCC 12 warns inside its own AVX-512 intrinsics (the self-initialised "undefined" vectors), a
+// false positive (as in matvec_int8.cpp).
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #endif
 
 namespace robustcap::nn::detail {
@@ -106,8 +116,12 @@ void matvec_batch_portable(const PackedMatrix& w, const float* const* xs, int co
   }
 }
 
-// bf16: the fp32 loops above over chunk pairs (low halves: chunk 2m, high halves: chunk 2m + 1), so
-// each accumulator sees the same products in the same order.
+// bf16: the fp32 loops above over chunk pairs (low halves: chunk 2m, high halves: chunk 2m + 1),
+// each product fused with its addition (acc = fma(w, x, acc), one rounding), in the same order on
+// every path. (Fused because the step is then at its memory floor: with a rounded product and a
+// separate add, the twice as many instructions per byte as fp32 kept the bf16 step at ~1.25x the
+// floor of its bytes, against ~1.07x fused; the fp32 kernels keep separate products, the
+// authors' bits.)
 inline float bf16_low(std::uint32_t word) noexcept { return std::bit_cast<float>(word << 16); }
 inline float bf16_high(std::uint32_t word) noexcept { return std::bit_cast<float>(word & 0xffff0000u); }
 
@@ -119,11 +133,13 @@ void bf16_block_portable(const PackedBf16Matrix& w, int block, const float* x, b
     const float* xk = x + k * kLanes;
     if (prefetch) prefetch_chunk(p);
     for (int r = 0; r < kBlockRows; ++r) {
-      for (int j = 0; j < kLanes; ++j) acc[r][j] += bf16_low(p[r * kLanes + j]) * xk[j];
+      for (int j = 0; j < kLanes; ++j) acc[r][j] = std::fma(bf16_low(p[r * kLanes + j]), xk[j], acc[r][j]);
     }
     if (k + 1 < chunks) {
       for (int r = 0; r < kBlockRows; ++r) {
-        for (int j = 0; j < kLanes; ++j) acc[r][j] += bf16_high(p[r * kLanes + j]) * xk[kLanes + j];
+        for (int j = 0; j < kLanes; ++j) {
+          acc[r][j] = std::fma(bf16_high(p[r * kLanes + j]), xk[kLanes + j], acc[r][j]);
+        }
       }
     }
     p += kBlockRows * kLanes;
@@ -162,8 +178,6 @@ void matvec_batch_portable(const PackedBf16Matrix& w, const float* const* xs, in
 // the same bits as the portable path.
 typedef float V16 __attribute__((vector_size(64)));
 typedef float V8 __attribute__((vector_size(32)));
-typedef std::uint32_t U32x16 __attribute__((vector_size(64)));
-typedef std::uint32_t U32x8 __attribute__((vector_size(32)));
 
 struct Zmm16 {
   V16 v;
@@ -172,13 +186,6 @@ struct Zmm16 {
     Zmm16 r;
     std::memcpy(&r.v, p, sizeof(r.v));
     return r;
-  }
-  // A row's 16 words of a bf16 chunk pair, widened: lo = chunk 2m, hi = chunk 2m + 1.
-  __attribute__((always_inline)) static void load_pair(const std::uint32_t* p, Zmm16& lo, Zmm16& hi) noexcept {
-    U32x16 words;
-    std::memcpy(&words, p, sizeof(words));
-    lo.v = (V16)(words << 16);
-    hi.v = (V16)(words & 0xffff0000u);
   }
   __attribute__((always_inline)) void add_product(const Zmm16& w, const Zmm16& x) noexcept { v += w.v * x.v; }
 };
@@ -191,15 +198,6 @@ struct Ymm16 {
     std::memcpy(&r.lo, p, sizeof(r.lo));
     std::memcpy(&r.hi, p + 8, sizeof(r.hi));
     return r;
-  }
-  __attribute__((always_inline)) static void load_pair(const std::uint32_t* p, Ymm16& lo, Ymm16& hi) noexcept {
-    U32x8 w0, w1;
-    std::memcpy(&w0, p, sizeof(w0));
-    std::memcpy(&w1, p + 8, sizeof(w1));
-    lo.lo = (V8)(w0 << 16);
-    lo.hi = (V8)(w1 << 16);
-    hi.lo = (V8)(w0 & 0xffff0000u);
-    hi.hi = (V8)(w1 & 0xffff0000u);
   }
   __attribute__((always_inline)) void add_product(const Ymm16& w, const Ymm16& x) noexcept {
     lo += w.lo * x.lo;
@@ -297,43 +295,103 @@ __attribute__((always_inline)) inline void block_products(const PackedMatrix& w,
   }
 }
 
-// bf16: chunk pairs, each row's line widened into two chunks; per accumulator the products of
-// chunk 2m and then 2m + 1, as above.
-template <class Vec, int kGroup>
-__attribute__((always_inline)) inline void block_products(const PackedBf16Matrix& w, int block,
-                                                          const float* const* xs,
-                                                          Vec (&acc)[kGroup][kBlockRows]) noexcept {
+// bf16: chunk pairs, each row's line loaded once and widened into its two chunks; per accumulator
+// the fused products of chunk 2m and then 2m + 1, as in bf16_block_portable. The fused multiply-add
+// is an intrinsic, so these are target-specific (they are inlined only into the bf16 kernels of
+// their target, below). The empty asm keeps the line in one register: without it GCC loads it
+// twice, once per use, which cost ~10% of the bf16 step.
+template <int kGroup>
+__attribute__((target("avx512f"), always_inline)) inline void bf16_products_avx512(
+    const PackedBf16Matrix& w, int block, const float* const* xs, Zmm16 (&acc)[kGroup][kBlockRows]) noexcept {
+  const __m512i high_mask = _mm512_set1_epi32(static_cast<int>(0xffff0000u));
   const int chunks = w.chunks();
   const std::uint32_t* p = w.data() + static_cast<std::size_t>(block) * w.chunk_pairs() * kBlockRows * kLanes;
+  __m512 a[kGroup][kBlockRows];
   for (int g = 0; g < kGroup; ++g) {
-    for (int r = 0; r < kBlockRows; ++r) acc[g][r] = Vec::zero();
+    for (int r = 0; r < kBlockRows; ++r) a[g][r] = _mm512_setzero_ps();
   }
   int k = 0;
   for (; k + 2 <= chunks; k += 2) {
-    Vec x0[kGroup], x1[kGroup];
+    __m512 x0[kGroup], x1[kGroup];
     for (int g = 0; g < kGroup; ++g) {
-      x0[g] = Vec::load(xs[g] + k * kLanes);
-      x1[g] = Vec::load(xs[g] + (k + 1) * kLanes);
+      x0[g] = _mm512_loadu_ps(xs[g] + k * kLanes);
+      x1[g] = _mm512_loadu_ps(xs[g] + (k + 1) * kLanes);
     }
     prefetch_chunk(p);
     for (int r = 0; r < kBlockRows; ++r) {
-      Vec lo, hi;
-      Vec::load_pair(p + r * kLanes, lo, hi);
+      __m512i words = _mm512_loadu_si512(p + r * kLanes);
+      asm("" : "+v"(words));
+      const __m512 lo = _mm512_castsi512_ps(_mm512_slli_epi32(words, 16));
+      const __m512 hi = _mm512_castsi512_ps(_mm512_and_si512(words, high_mask));
       for (int g = 0; g < kGroup; ++g) {
-        acc[g][r].add_product(lo, x0[g]);
-        acc[g][r].add_product(hi, x1[g]);
+        a[g][r] = _mm512_fmadd_ps(lo, x0[g], a[g][r]);
+        a[g][r] = _mm512_fmadd_ps(hi, x1[g], a[g][r]);
       }
     }
     p += kBlockRows * kLanes;
   }
   if (k < chunks) {  // an odd last chunk: low halves only
-    Vec x0[kGroup];
-    for (int g = 0; g < kGroup; ++g) x0[g] = Vec::load(xs[g] + k * kLanes);
     prefetch_chunk(p);
     for (int r = 0; r < kBlockRows; ++r) {
-      Vec lo, hi;
-      Vec::load_pair(p + r * kLanes, lo, hi);
-      for (int g = 0; g < kGroup; ++g) acc[g][r].add_product(lo, x0[g]);
+      const __m512 lo = _mm512_castsi512_ps(_mm512_slli_epi32(_mm512_loadu_si512(p + r * kLanes), 16));
+      for (int g = 0; g < kGroup; ++g) a[g][r] = _mm512_fmadd_ps(lo, _mm512_loadu_ps(xs[g] + k * kLanes), a[g][r]);
+    }
+  }
+  for (int g = 0; g < kGroup; ++g) {
+    for (int r = 0; r < kBlockRows; ++r) acc[g][r].v = (V16)a[g][r];
+  }
+}
+
+template <int kGroup>
+__attribute__((target("avx2,fma"), always_inline)) inline void bf16_products_avx2(
+    const PackedBf16Matrix& w, int block, const float* const* xs, Ymm16 (&acc)[kGroup][kBlockRows]) noexcept {
+  const __m256i high_mask = _mm256_set1_epi32(static_cast<int>(0xffff0000u));
+  const int chunks = w.chunks();
+  const std::uint32_t* p = w.data() + static_cast<std::size_t>(block) * w.chunk_pairs() * kBlockRows * kLanes;
+  __m256 a[kGroup][kBlockRows][2];
+  for (int g = 0; g < kGroup; ++g) {
+    for (int r = 0; r < kBlockRows; ++r) a[g][r][0] = a[g][r][1] = _mm256_setzero_ps();
+  }
+  int k = 0;
+  for (; k + 2 <= chunks; k += 2) {
+    __m256 x0[kGroup][2], x1[kGroup][2];
+    for (int g = 0; g < kGroup; ++g) {
+      for (int h = 0; h < 2; ++h) {
+        x0[g][h] = _mm256_loadu_ps(xs[g] + k * kLanes + 8 * h);
+        x1[g][h] = _mm256_loadu_ps(xs[g] + (k + 1) * kLanes + 8 * h);
+      }
+    }
+    prefetch_chunk(p);
+    for (int r = 0; r < kBlockRows; ++r) {
+      for (int h = 0; h < 2; ++h) {
+        __m256i words = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(p + r * kLanes + 8 * h));
+        asm("" : "+v"(words));
+        const __m256 lo = _mm256_castsi256_ps(_mm256_slli_epi32(words, 16));
+        const __m256 hi = _mm256_castsi256_ps(_mm256_and_si256(words, high_mask));
+        for (int g = 0; g < kGroup; ++g) {
+          a[g][r][h] = _mm256_fmadd_ps(lo, x0[g][h], a[g][r][h]);
+          a[g][r][h] = _mm256_fmadd_ps(hi, x1[g][h], a[g][r][h]);
+        }
+      }
+    }
+    p += kBlockRows * kLanes;
+  }
+  if (k < chunks) {  // an odd last chunk: low halves only
+    prefetch_chunk(p);
+    for (int r = 0; r < kBlockRows; ++r) {
+      for (int h = 0; h < 2; ++h) {
+        const __m256i words = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(p + r * kLanes + 8 * h));
+        const __m256 lo = _mm256_castsi256_ps(_mm256_slli_epi32(words, 16));
+        for (int g = 0; g < kGroup; ++g) {
+          a[g][r][h] = _mm256_fmadd_ps(lo, _mm256_loadu_ps(xs[g] + k * kLanes + 8 * h), a[g][r][h]);
+        }
+      }
+    }
+  }
+  for (int g = 0; g < kGroup; ++g) {
+    for (int r = 0; r < kBlockRows; ++r) {
+      acc[g][r].lo = (V8)a[g][r][0];
+      acc[g][r].hi = (V8)a[g][r][1];
     }
   }
 }
@@ -391,8 +449,42 @@ __attribute__((always_inline)) inline void matvec_batch_body(const Matrix& w, co
 
 // One overload set per weight type (target attributes and templates do not mix well in GCC).
 ROBUSTCAP_DEFINE_X86_KERNELS(PackedMatrix)
-ROBUSTCAP_DEFINE_X86_KERNELS(PackedBf16Matrix)
 #undef ROBUSTCAP_DEFINE_X86_KERNELS
+
+// The bf16 kernels: the bodies above with their target's fused products; per row block, vectors in
+// groups of kGroup share each weight load.
+#define ROBUSTCAP_DEFINE_BF16_KERNELS(SUFFIX, TARGET, Vec, kGroup)                                               \
+  __attribute__((target(TARGET))) void matvec_##SUFFIX(const PackedBf16Matrix& w, const float* x,                  \
+                                                       const float* bias, float* y) noexcept {                     \
+    for (int block = 0; block < w.row_blocks(); ++block) {                                                        \
+      Vec acc[1][kBlockRows];                                                                                     \
+      bf16_products_##SUFFIX<1>(w, block, &x, acc);                                                               \
+      const int row0 = block * kBlockRows;                                                                        \
+      store_block(acc[0], bias, row0, std::min(kBlockRows, w.rows() - row0), y);                                  \
+    }                                                                                                             \
+  }                                                                                                               \
+  __attribute__((target(TARGET))) void matvec_batch_##SUFFIX(const PackedBf16Matrix& w, const float* const* xs,    \
+                                                             int count, const float* bias,                         \
+                                                             float* const* ys) noexcept {                          \
+    for (int block = 0; block < w.row_blocks(); ++block) {                                                        \
+      const int row0 = block * kBlockRows;                                                                        \
+      const int n = std::min(kBlockRows, w.rows() - row0);                                                        \
+      int v = 0;                                                                                                  \
+      for (; v + (kGroup) <= count; v += (kGroup)) {                                                              \
+        Vec acc[kGroup][kBlockRows];                                                                              \
+        bf16_products_##SUFFIX<kGroup>(w, block, xs + v, acc);                                                    \
+        for (int g = 0; g < (kGroup); ++g) store_block(acc[g], bias, row0, n, ys[v + g]);                         \
+      }                                                                                                           \
+      for (; v < count; ++v) {                                                                                    \
+        Vec acc[1][kBlockRows];                                                                                   \
+        bf16_products_##SUFFIX<1>(w, block, xs + v, acc);                                                         \
+        store_block(acc[0], bias, row0, n, ys[v]);                                                                \
+      }                                                                                                           \
+    }                                                                                                             \
+  }
+ROBUSTCAP_DEFINE_BF16_KERNELS(avx512, "avx512f", Zmm16, 2)
+ROBUSTCAP_DEFINE_BF16_KERNELS(avx2, "avx2,fma", Ymm16, 1)
+#undef ROBUSTCAP_DEFINE_BF16_KERNELS
 #endif
 
 }  // namespace

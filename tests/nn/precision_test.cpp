@@ -76,8 +76,28 @@ struct Size {
 
 class Bf16Sizes : public ::testing::TestWithParam<Size> {};
 
-// Every path gives the fp32 kernel's bits on the bf16-rounded weights, single and batched.
-TEST_P(Bf16Sizes, EqualsFp32KernelOnRoundedWeightsOnEveryPath) {
+// The bf16 product as matvec.h specifies it, written out in scalars: the bf16-rounded weights, 16
+// lanes (lane j takes columns j, j + 16, ...), one fused multiply-add per product in column order,
+// the lanes reduced by the tree (j + 8, + 4, + 2, + 1), then the bias.
+std::vector<float> bf16_reference(const std::vector<float>& rounded, int rows, int cols, const std::vector<float>& x,
+                                  const std::vector<float>& bias) {
+  std::vector<float> y(rows);
+  for (int r = 0; r < rows; ++r) {
+    float lanes[16] = {};
+    for (int c = 0; c < cols; ++c) {
+      lanes[c % 16] = std::fma(rounded[static_cast<std::size_t>(r) * cols + c], x[c], lanes[c % 16]);
+    }
+    for (int width = 8; width >= 1; width /= 2) {
+      for (int j = 0; j < width; ++j) lanes[j] += lanes[j + width];
+    }
+    y[r] = lanes[0] + bias[r];
+  }
+  return y;
+}
+
+// Every path gives the bits of that reference, single and batched, and stays within float rounding
+// of the fp32 kernel on the same rounded weights (which rounds each product before adding it).
+TEST_P(Bf16Sizes, EqualsFusedScalarReferenceOnEveryPath) {
   const auto [rows, cols] = GetParam();
   std::mt19937 rng(rows * 1000 + cols);
   const auto w = random_vector(static_cast<std::size_t>(rows) * cols, rng);
@@ -99,8 +119,17 @@ TEST_P(Bf16Sizes, EqualsFp32KernelOnRoundedWeightsOnEveryPath) {
     std::fill(v.begin() + cols, v.end(), 0.0f);
   }
   std::fill(x[1].begin(), x[1].end(), 0.0f);  // a zero input: y = bias
-  std::vector<std::vector<float>> want(kCount, std::vector<float>(rows));
-  for (int v = 0; v < kCount; ++v) detail::matvec(KernelPath::kPortable, mr, x[v].data(), bias.data(), want[v].data());
+  std::vector<std::vector<float>> want(kCount);
+  for (int v = 0; v < kCount; ++v) {
+    want[v] = bf16_reference(rounded, rows, cols, x[v], bias);
+    std::vector<float> fp32(rows);
+    detail::matvec(KernelPath::kPortable, mr, x[v].data(), bias.data(), fp32.data());
+    for (int r = 0; r < rows; ++r) {
+      double magnitude = std::fabs(bias[r]);
+      for (int c = 0; c < cols; ++c) magnitude += std::fabs(rounded[static_cast<std::size_t>(r) * cols + c] * x[v][c]);
+      EXPECT_NEAR(want[v][r], fp32[r], 1e-6 * magnitude) << "row " << r;
+    }
+  }
   EXPECT_TRUE(same_bits(want[1], bias));
   for (KernelPath path : supported_paths()) {
     SCOPED_TRACE(std::string(to_string(path)));
