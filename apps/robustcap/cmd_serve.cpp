@@ -145,6 +145,9 @@ const CommandRegistration registration("serve", 60, [](CLI::App& app) -> RunFunc
   app.add_option("--sensors", args->sensors,
                  "Sensors file: which sensor (source, id) sits on which body site (docs/sensors.md)")
       ->check(CLI::ExistingFile);
+  app.add_option("--sensors-out", args->server.sensors_output,
+                 "Save the sensors' sites to FILE after each guided assignment (the viewer's sensors panel, POST "
+                 "/sensors); `--sensors FILE` loads it next time");
   app.add_option("--keypoint-max-age-s", args->server.sensor_hub.keypoint_max_age_s,
                  "With --slimevr-port: keypoints older than this count as confidence 0 (IMU only)")
       ->capture_default_str();

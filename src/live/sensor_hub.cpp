@@ -163,12 +163,43 @@ void SensorHub::add_reading(int k, std::int64_t t_ns, const Vec4f& inertial_q_se
     ++readings_dropped_;
     return;
   }
+  if (s.count > 0) {
+    const float dot = std::min(1.0f, std::abs(s.history[(s.count - 1) % kHistory].inertial_q_sensor.dot(inertial_q_sensor)));
+    s.turned_deg += 2.0 * std::acos(static_cast<double>(dot)) * 180.0 / 3.14159265358979323846;
+  }
   Reading& r = s.history[s.count % kHistory];
   r.t_ns = t_ns;
   r.inertial_q_sensor = inertial_q_sensor;
   r.acc_inertial = math::quaternion_to_matrix(inertial_q_sensor) * acc_sensor;
   s.arrivals[s.count % kRateHistory] = t_ns;
   ++s.count;
+}
+
+void SensorHub::assign(int k, int imu) {
+  if (k < 0 || k >= static_cast<int>(sensors_.size()))
+    throw Error(ErrorKind::kValue, "sensor hub: sensor " + std::to_string(k) + " is not known");
+  if (imu < -1 || imu >= body::kNumImus) throw Error(ErrorKind::kValue, "sensor hub: site " + std::to_string(imu) + ": expected 0..5");
+  Sensor& s = sensors_[k];
+  if (s.imu >= 0) site_sensor_[s.imu] = -1;
+  if (imu >= 0 && site_sensor_[imu] >= 0) sensors_[site_sensor_[imu]].imu = -1;
+  s.imu = imu;
+  if (imu >= 0) site_sensor_[imu] = k;
+  // Keeps the table's assignments for a sensor that drops out and comes back.
+  std::erase_if(assignments_, [&](const SensorAssignment& a) {
+    return (a.source == s.source && a.id == id_of(s.id)) || (imu >= 0 && a.imu == imu);
+  });
+  if (imu >= 0) assignments_.push_back({s.source, std::string(id_of(s.id)), imu});
+}
+
+SensorAssignments SensorHub::assignments() const {
+  SensorAssignments out;
+  for (int i = 0; i < body::kNumImus; ++i)
+    if (site_sensor_[i] >= 0) out.push_back({sensors_[site_sensor_[i]].source, std::string(id_of(sensors_[site_sensor_[i]].id)), i});
+  return out;
+}
+
+double SensorHub::turned_deg(int k) const noexcept {
+  return k >= 0 && k < static_cast<int>(sensors_.size()) ? sensors_[k].turned_deg : 0.0;
 }
 
 void SensorHub::set_latest_acceleration(int k, const Vec3f& acc_sensor) noexcept {

@@ -173,6 +173,7 @@ void ServerOptions::validate() const {
   if (!vmc_target.empty()) (void)parse_endpoint(vmc_target, "--vmc");
   slimevr.validate();
   sensor_hub.validate();
+  sensor_assignment.validate();
 }
 
 struct Server::Impl {
@@ -217,6 +218,8 @@ struct Server::Impl {
   mutable std::mutex hub_mutex;
   std::optional<SensorHub> hub;
   std::optional<SlimeVrLink> slimevr;
+  std::optional<SensorAssignmentFlow> assignment;  // the guided assignment, once started
+  std::string assignment_error;                    // a finished assignment that could not be saved
   std::atomic<std::int64_t> keypoints_arrived_ns{0};  // newest keypoints of the hub's subject
 
   std::mutex clients_mutex;  // viewers (civetweb connections) and Unity sockets
@@ -417,6 +420,7 @@ struct Server::Impl {
         {
           std::lock_guard lock(hub_mutex);
           slimevr->keep_alive(now);
+          advance_assignment(now);
           const std::int64_t kp = keypoints_arrived_ns.load(std::memory_order_relaxed);
           if (kp != keypoints_noted_ns) {
             keypoints_noted_ns = kp;
@@ -446,6 +450,70 @@ struct Server::Impl {
     p.t_ns = now;
     const std::size_t n = encode_keypoints_binary(p, bytes);
     if (n) (void)submit(std::span<const std::uint8_t>(bytes.data(), n));
+  }
+
+  // Under hub_mutex: ends a guided assignment whose window has passed, saving the result.
+  void advance_assignment(std::int64_t now) noexcept {
+    if (!assignment || !assignment->advance(*hub, now) || assignment->phase() != AssignmentPhase::kDone) return;
+    if (!options.quiet) std::fprintf(stderr, "serve: sensor assigned: %s\n", assignment->message().c_str());
+    try {
+      if (!options.sensors_output.empty()) save_sensor_assignments(options.sensors_output, hub->assignments());
+    } catch (const std::exception& e) {
+      assignment_error = e.what();
+    }
+  }
+
+  nlohmann::json sensors_state() {
+    if (!hub) return {{"enabled", false}};
+    std::lock_guard lock(hub_mutex);
+    const std::int64_t now = steady_ns();
+    advance_assignment(now);
+    nlohmann::json j = {{"enabled", true},
+                        {"assignment", assignment ? assignment->state_json(*hub, now) : nlohmann::json{{"phase", "idle"}}},
+                        {"sensors", sensors_json(now)},
+                        {"assignments", sensor_assignments_to_json(hub->assignments())["sensors"]}};
+    if (!assignment_error.empty()) j["error"] = assignment_error;
+    return j;
+  }
+
+  void start_assignment(int imu) {
+    if (!hub) throw Error(ErrorKind::kUsage, "sensors: serve was started without a sensor source (--slimevr-port)");
+    std::lock_guard lock(hub_mutex);
+    if (assignment && assignment->phase() == AssignmentPhase::kMoving)
+      throw Error(ErrorKind::kUsage, "sensors: an assignment is running; wait for it to end");
+    if (!assignment) assignment.emplace(options.sensor_assignment);
+    assignment_error.clear();
+    assignment->start(*hub, imu, steady_ns());
+  }
+
+  static int on_sensors(mg_connection* c, void* self) {
+    Impl* s = static_cast<Impl*>(self);
+    const mg_request_info* info = mg_get_request_info(c);
+    const std::string method = info->request_method ? info->request_method : "";
+    if (method == "POST") {
+      const std::string body = request_body(c, info);
+      const nlohmann::json request = nlohmann::json::parse(body, nullptr, false);
+      int imu = -1;
+      if (request.is_object() && request.contains("site") && request["site"].is_string())
+        for (int i = 0; i < body::kNumImus; ++i)
+          if (body::imu_name(i) == request["site"].get<std::string>()) imu = i;
+      if (imu < 0) {
+        send_json(c, 400, {{"error", "POST /sensors: expected {\"site\": one of left_forearm, right_forearm, left_lower_leg, "
+                                     "right_lower_leg, head, pelvis}, got " + body}});
+        return 400;
+      }
+      try {
+        s->start_assignment(imu);
+      } catch (const Error& e) {
+        send_json(c, 409, {{"error", e.what()}});
+        return 409;
+      }
+    } else if (method != "GET") {
+      send_json(c, 400, {{"error", "/sensors: expected GET or POST, got " + method}});
+      return 400;
+    }
+    send_json(c, 200, s->sensors_state());
+    return 200;
   }
 
   nlohmann::json sensors_json(std::int64_t now) const {
@@ -799,6 +867,7 @@ void Server::start() {
     mg_set_request_handler(s.http, "/stats", &Impl::on_stats, &s);
     mg_set_request_handler(s.http, "/calibration", &Impl::on_calibration, &s);
     mg_set_request_handler(s.http, "/take", &Impl::on_take, &s);
+    mg_set_request_handler(s.http, "/sensors", &Impl::on_sensors, &s);
     mg_set_request_handler(s.http, "/", &Impl::on_asset, &s);
     mg_set_websocket_handler(s.http, "/ws/viewer", &Impl::ws_connect, &Impl::viewer_ready, &Impl::viewer_data,
                              &Impl::viewer_close, &s);
@@ -834,6 +903,8 @@ void Server::stop() noexcept {
 std::string Server::start_take(const std::string& name) { return impl_->start_take(name); }
 nlohmann::json Server::stop_take() { return impl_->stop_take(); }
 nlohmann::json Server::take_state() { return impl_->take_state(); }
+void Server::start_sensor_assignment(int imu) { impl_->start_assignment(imu); }
+nlohmann::json Server::sensors_state() { return impl_->sensors_state(); }
 
 int Server::udp_port() const noexcept { return impl_->udp_bound; }
 int Server::http_port() const noexcept { return impl_->http_bound; }

@@ -20,6 +20,7 @@
 #include "live/synthetic_imu_rig.h"
 #include "robustcap/fusion/sequence_runner.h"
 #include "robustcap/live/recording.h"
+#include "robustcap/live/sensor_assignment.h"
 #include "robustcap/live/sensor_hub.h"
 #include "robustcap/live/server.h"
 #include "robustcap/live/slimevr_link.h"
@@ -918,6 +919,100 @@ TEST(SlimeVrPoses, JitteredArrivalsStayNearRun) {
   EXPECT_LT(e.mean_angle_deg, 0.3);
   EXPECT_LT(e.max_angle_deg, 3.0);
   EXPECT_LT(e.max_root_m, 0.03);
+}
+
+
+// ---- guided assignment ----
+
+TEST(SensorAssignment, TheSensorThatTurnsIsPutOnTheSite) {
+  SensorHub hub;
+  const int a = hub.sensor(SensorSource::kSlimeVr, "a/0"), b = hub.sensor(SensorSource::kSlimeVr, "b/0"),
+            c = hub.sensor(SensorSource::kSlimeVr, "c/0");
+  const float deg = std::numbers::pi_v<float> / 180;
+  float angle_a = 0, angle_b = 0;  // degrees, continuous across calls
+  auto stream = [&](std::int64_t from, std::int64_t to, float a_deg_s, float b_deg_s) {
+    for (std::int64_t t = from; t < to; t += 10 * kMs) {
+      angle_a += a_deg_s * 0.01f;
+      angle_b += b_deg_s * 0.01f;
+      hub.add_reading(a, t, about_z(angle_a * deg), Vec3f::Zero());
+      hub.add_reading(b, t, about_z(angle_b * deg), Vec3f::Zero());
+      hub.add_reading(c, t, about_z(0.5f * deg * std::sin(static_cast<float>(t) * 1e-9f)), Vec3f::Zero());  // sway
+    }
+  };
+  SensorAssignmentFlow flow;
+  stream(0, 1000 * kMs, 1, 1);
+  flow.start(hub, 4, 1000 * kMs);  // head
+  EXPECT_EQ(flow.phase(), AssignmentPhase::kMoving);
+  EXPECT_THAT(flow.message(), HasSubstr("move the sensor on your head now"));
+  stream(1000 * kMs, 4000 * kMs, 1, 60);  // b turns 60 degrees a second: 180 in the window
+  EXPECT_FALSE(flow.advance(hub, 3900 * kMs));
+  EXPECT_TRUE(flow.advance(hub, 4000 * kMs));
+  ASSERT_EQ(flow.phase(), AssignmentPhase::kDone) << flow.message();
+  const SensorAssignments now = hub.assignments();
+  ASSERT_EQ(now.size(), 1u);
+  EXPECT_EQ(now[0].id, "b/0");
+  EXPECT_EQ(now[0].imu, 4);
+  EXPECT_EQ(flow.state_json(hub, 4000 * kMs)["sensor"], "b/0");
+  EXPECT_NEAR(flow.state_json(hub, 4000 * kMs)["turned_deg"]["b/0"].get<double>(), 180.0, 2.0);
+  // Two that move: refused, the site unchanged.
+  flow.start(hub, 0, 4000 * kMs);
+  stream(4000 * kMs, 7000 * kMs, 60, 50);
+  EXPECT_TRUE(flow.advance(hub, 7000 * kMs));
+  EXPECT_EQ(flow.phase(), AssignmentPhase::kFailed);
+  EXPECT_THAT(flow.message(), HasSubstr("two sensors moved"));
+  // None that moves enough.
+  flow.start(hub, 0, 7000 * kMs);
+  stream(7000 * kMs, 10000 * kMs, 0, 0);
+  EXPECT_TRUE(flow.advance(hub, 10000 * kMs));
+  EXPECT_THAT(flow.message(), HasSubstr("no sensor turned"));
+  // Reassigning a site takes it from its sensor; a sensor moved to another site leaves its old one.
+  hub.assign(a, 4);
+  hub.assign(a, 5);
+  ASSERT_EQ(hub.assignments().size(), 1u);
+  EXPECT_EQ(hub.assignments()[0].imu, 5);
+  EXPECT_THROW(flow.start(hub, 6, 0), Error);
+}
+
+// The viewer's flow over HTTP-free calls on a running server: only the fourth tracker moves while
+// "move the sensor on your pelvis now" runs; it is assigned and the sensors file saved.
+std::atomic<int> g_moving_tracker{-1};
+void only_one_moves(int tracker, int, double t, math::Vec4f& q, math::Vec3f& acc) {
+  const double angle = tracker == g_moving_tracker.load() ? 2.0 * std::sin(2 * std::numbers::pi * t) : 0.01 * std::sin(t);
+  q = math::axis_angle_to_quaternion(Vec3f(0.0f, static_cast<float>(angle), 0.0f));
+  acc = Vec3f::Zero();
+}
+
+TEST(SlimeVrServer, GuidedAssignmentPutsTheMovedTrackerOnTheSiteAndSavesIt) {
+  const int port = free_udp_port();
+  testing::TrackerFleet fleet(4, static_cast<std::uint16_t>(port), {}, only_one_moves);
+  ServerOptions o = slimevr_server_options(port, {});
+  o.sensor_assignment.window_s = 1.0;
+  const std::filesystem::path file = std::filesystem::path(ROBUSTCAP_BINARY_DIR) / ("sensors_" + std::to_string(::getpid()) + ".json");
+  o.sensors_output = file.string();
+  Server server(weights(), model(), Calibration{}, EngineOptions{}, o);
+  EXPECT_THROW(server.start_sensor_assignment(7), Error);
+  server.start();
+  fleet.start();
+  ASSERT_TRUE(wait_for([&] { return server.sensors_state()["sensors"].size() == 4u; }, 5.0));
+  g_moving_tracker = 3;
+  server.start_sensor_assignment(5);
+  EXPECT_THROW(server.start_sensor_assignment(4), Error);  // one at a time
+  EXPECT_EQ(server.sensors_state()["assignment"]["phase"], "moving");
+  ASSERT_TRUE(wait_for([&] { return server.sensors_state()["assignment"]["phase"] != "moving"; }, 3.0));
+  const nlohmann::json state = server.sensors_state();
+  g_moving_tracker = -1;
+  fleet.stop();
+  server.stop();
+  const std::string moved = fleet.with([](auto& s) { return s[3]->sensor_id(0); });
+  ASSERT_EQ(state["assignment"]["phase"], "done") << state.dump(1);
+  EXPECT_EQ(state["assignment"]["sensor"], moved);
+  ASSERT_EQ(state["assignments"].size(), 1u);
+  EXPECT_EQ(state["assignments"][0]["site"], "pelvis");
+  const SensorAssignments saved = load_sensor_assignments(file);
+  std::filesystem::remove(file);
+  ASSERT_EQ(saved.size(), 1u);
+  EXPECT_EQ(saved[0].id, moved);
+  EXPECT_EQ(saved[0].imu, 5);
 }
 
 }  // namespace

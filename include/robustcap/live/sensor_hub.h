@@ -125,6 +125,14 @@ class SensorHub {
   void set_latest_acceleration(int k, const Vec3f& acc_sensor) noexcept;
   void set_battery(int k, float fraction, float volts) noexcept;
   void set_signal(int k, int dbm) noexcept;
+  // Puts sensor `k` on site `imu` (IMU order), taking the site from the sensor that had it; imu -1
+  // takes sensor k off its site. Set-up and guided assignment, not the per-reading path: allocates.
+  void assign(int k, int imu);
+  // The assignments now (what a sensors file saves), for every sensor on a site, in site order.
+  SensorAssignments assignments() const;
+  // The total angle sensor k has turned through, degrees (summed over its consecutive readings): how
+  // a guided assignment tells which sensor the user moved. 0 for an unknown k.
+  double turned_deg(int k) const noexcept;
   // A keypoint packet for the hub's subject arrived at t_ns.
   void note_keypoints(std::int64_t t_ns) noexcept;
   // Makes the next step when its time (on the grid, delay_s behind now_ns) has come. Call until it
@@ -160,6 +168,7 @@ class SensorHub {
     std::array<Reading, kHistory> history{};  // ring, newest at (count - 1) % kHistory
     std::array<std::int64_t, kRateHistory> arrivals{};
     std::uint64_t count = 0;
+    double turned_deg = 0;
     bool has_battery = false, has_signal = false;
     float battery_fraction = 0, battery_volts = 0;
     int signal_dbm = 0;

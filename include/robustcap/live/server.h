@@ -29,7 +29,10 @@
 // Keypoints of subject 0 older than sensor_hub.keypoint_max_age_s are replaced, before the next step,
 // by a keypoint packet of confidence 0. /stats then has "sensors" (per sensor: source, id, site,
 // readings, rate_hz, age_ms, state, battery, battery_volts, signal_dbm), "sensor_steps" and "slimevr"
-// (the link's counters and trackers).
+// (the link's counters and trackers). Guided assignment (sensor_assignment.h): POST /sensors
+// {"site": "left_forearm"} starts "move the sensor on your left forearm now"; GET /sensors returns
+// {"enabled", "assignment": the flow's state, "sensors": as in /stats, "assignments": the sites'
+// sensors as a sensors file lists them}; each finished assignment is saved to sensors_output if set.
 //
 // HTTP: /stats (JSON counters), /calibration, /take, /ws/viewer (WebSocket: one JSON message per pose), /ws/capture
 // (WebSocket: sensor packets in, any encoding of packets.h), / and /capture (the browser pages).
@@ -45,6 +48,7 @@
 #include "robustcap/live/calibration_flow.h"
 #include "robustcap/live/engine.h"
 #include "robustcap/live/output_frame.h"
+#include "robustcap/live/sensor_assignment.h"
 #include "robustcap/live/sensor_hub.h"
 #include "robustcap/live/slimevr_link.h"
 #include "robustcap/live/vmc.h"
@@ -81,6 +85,8 @@ struct ServerOptions {
   SlimeVrOptions slimevr;
   SensorHubOptions sensor_hub;           // time alignment and expiry limits (sensor_hub.h)
   SensorAssignments sensors;             // which sensor sits on which site (serve --sensors FILE)
+  SensorAssignmentOptions sensor_assignment;  // the guided assignment of POST /sensors
+  std::string sensors_output;            // where the assignments are saved after each guided one; empty = not saved
   // Throws robustcap::Error(kValue) naming the field.
   void validate() const;
 };
@@ -135,6 +141,12 @@ class Server {
   std::string start_take(const std::string& name = "");
   nlohmann::json stop_take();
   nlohmann::json take_state();
+
+  // Guided sensor assignment (what POST / GET /sensors do). start_sensor_assignment throws
+  // robustcap::Error(kUsage) without a sensor source or while one runs, (kValue) for a site
+  // outside 0..5 (IMU order).
+  void start_sensor_assignment(int imu);
+  nlohmann::json sensors_state();
 
   const ServerCounters& counters() const noexcept;
   nlohmann::json stats_json() const;
