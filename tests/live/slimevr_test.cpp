@@ -723,6 +723,11 @@ TEST(SlimeVrServer, ClosedCameraGoesImuOnlyWithinTheLimitAndASilentTrackerIsRepo
 
   const Recording recording = read_recording(file);
   std::filesystem::remove(file);
+  // The hub's steps and the expiry are recorded as packets: the session replays bit for bit.
+  const ReplayReport report = replay(recording, weights(), model());
+  EXPECT_TRUE(report.bit_exact()) << report.mismatches << " mismatches, " << report.replayed_outputs << " of "
+                                  << report.recorded_outputs << " poses";
+  EXPECT_GT(report.recorded_outputs, 100u);
   std::vector<std::pair<std::int64_t, float>> poses;  // t_ns, confidence
   int expiry_packets = 0;
   for (const Recording::Record& r : recording.records) {

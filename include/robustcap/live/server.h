@@ -34,7 +34,7 @@
 // {"enabled", "assignment": the flow's state, "sensors": as in /stats, "assignments": the sites'
 // sensors as a sensors file lists them}; each finished assignment is saved to sensors_output if set.
 //
-// HTTP: /stats (JSON counters), /calibration, /take, /ws/viewer (WebSocket: one JSON message per pose), /ws/capture
+// HTTP: /stats (JSON counters), /calibration, /take, /sensors, /ws/viewer (WebSocket: one JSON message per pose), /ws/capture
 // (WebSocket: sensor packets in, any encoding of packets.h), / and /capture (the browser pages).
 #include <atomic>
 #include <cstdint>
