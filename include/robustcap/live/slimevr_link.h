@@ -26,7 +26,6 @@
 // The link allocates its tables at construction; receive() and keep_alive() never allocate or
 // throw. Not thread-safe (the server runs it on its SlimeVR thread, under the hub's mutex).
 #include <array>
-#include <atomic>
 #include <cstdint>
 #include <span>
 #include <vector>
