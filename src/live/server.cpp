@@ -829,6 +829,7 @@ void Server::start() {
   }
   if (o.slimevr_port >= 0) {
     s.slimevr_fd = bind_socket(SOCK_DGRAM, o.bind_address, o.slimevr_port, "--slimevr-port");
+    ::setsockopt(s.slimevr_fd, SOL_SOCKET, SO_RCVBUF, &o.udp_receive_buffer_bytes, sizeof o.udp_receive_buffer_bytes);
     s.slimevr_bound = bound_port(s.slimevr_fd);
   }
   if (!o.vmc_target.empty()) {
