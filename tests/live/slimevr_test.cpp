@@ -522,6 +522,37 @@ ServerOptions slimevr_server_options(int port, SensorAssignments sensors) {
   return o;
 }
 
+struct HttpReply {
+  int code = 0;
+  nlohmann::json body;
+};
+// One request to the server's HTTP port over loopback (it closes after replying).
+HttpReply http(int port, const std::string& method, const std::string& path, const std::string& body = "") {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_port = htons(static_cast<std::uint16_t>(port));
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  timeval timeout{5, 0};
+  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof timeout);
+  HttpReply reply;
+  if (::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) {
+    ::close(fd);
+    return reply;
+  }
+  const std::string request = method + " " + path + " HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\nContent-Length: " +
+                              std::to_string(body.size()) + "\r\n\r\n" + body;
+  (void)::send(fd, request.data(), request.size(), MSG_NOSIGNAL);
+  std::string response;
+  char buffer[4096];
+  for (ssize_t n; (n = ::recv(fd, buffer, sizeof buffer, 0)) > 0;) response.append(buffer, static_cast<std::size_t>(n));
+  ::close(fd);
+  if (response.rfind("HTTP/1.1 ", 0) == 0) reply.code = std::stoi(response.substr(9, 3));
+  const auto start = response.find("\r\n\r\n");
+  if (start != std::string::npos) reply.body = nlohmann::json::parse(response.substr(start + 4), nullptr, false);
+  return reply;
+}
+
 bool wait_for(const std::function<bool()>& done, double seconds) {
   const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
   while (std::chrono::steady_clock::now() < end) {
@@ -546,7 +577,9 @@ TEST(SlimeVrServer, SixTrackersStreamTenSecondsAt60Hz) {
   testing::TrackerSimOptions so;
   so.rate_hz = 60;
   testing::TrackerFleet fleet(6, static_cast<std::uint16_t>(port), so, swing);
-  Server server(weights(), model(), Calibration{}, EngineOptions{}, slimevr_server_options(port, six_sites(fleet_ids(fleet))));
+  ServerOptions o = slimevr_server_options(port, six_sites(fleet_ids(fleet)));
+  o.http_port = 0;
+  Server server(weights(), model(), Calibration{}, EngineOptions{}, o);
   server.start();
   fleet.start();
   ASSERT_TRUE(wait_for([&] { return fleet.with([](auto& s) {
@@ -559,7 +592,9 @@ TEST(SlimeVrServer, SixTrackersStreamTenSecondsAt60Hz) {
   std::this_thread::sleep_for(std::chrono::seconds(10));
   fleet.stop();
   std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  const nlohmann::json stats = server.stats_json();
+  const HttpReply reply = http(server.http_port(), "GET", "/stats");  // what /stats serves
+  ASSERT_EQ(reply.code, 200);
+  const nlohmann::json& stats = reply.body;
   const std::uint64_t poses = server.counters().poses.load() - poses_at_start;
   server.stop();
   ASSERT_TRUE(stats.contains("sensors")) << stats.dump();
@@ -991,6 +1026,7 @@ TEST(SlimeVrServer, GuidedAssignmentPutsTheMovedTrackerOnTheSiteAndSavesIt) {
   const int port = free_udp_port();
   testing::TrackerFleet fleet(4, static_cast<std::uint16_t>(port), {}, only_one_moves);
   ServerOptions o = slimevr_server_options(port, {});
+  o.http_port = 0;
   o.sensor_assignment.window_s = 1.0;
   const std::filesystem::path file = std::filesystem::path(ROBUSTCAP_BINARY_DIR) / ("sensors_" + std::to_string(::getpid()) + ".json");
   o.sensors_output = file.string();
@@ -1000,11 +1036,15 @@ TEST(SlimeVrServer, GuidedAssignmentPutsTheMovedTrackerOnTheSiteAndSavesIt) {
   fleet.start();
   ASSERT_TRUE(wait_for([&] { return server.sensors_state()["sensors"].size() == 4u; }, 5.0));
   g_moving_tracker = 3;
-  server.start_sensor_assignment(5);
-  EXPECT_THROW(server.start_sensor_assignment(4), Error);  // one at a time
-  EXPECT_EQ(server.sensors_state()["assignment"]["phase"], "moving");
+  EXPECT_EQ(http(server.http_port(), "POST", "/sensors", R"({"site":"knee"})").code, 400);
+  const HttpReply started = http(server.http_port(), "POST", "/sensors", R"({"site":"pelvis"})");
+  ASSERT_EQ(started.code, 200) << started.body.dump();
+  EXPECT_EQ(started.body["assignment"]["phase"], "moving");
+  EXPECT_THAT(started.body["assignment"]["prompt"].get<std::string>(), HasSubstr("move the sensor on your pelvis now"));
+  EXPECT_EQ(http(server.http_port(), "POST", "/sensors", R"({"site":"head"})").code, 409);  // one at a time
+  EXPECT_THROW(server.start_sensor_assignment(4), Error);
   ASSERT_TRUE(wait_for([&] { return server.sensors_state()["assignment"]["phase"] != "moving"; }, 3.0));
-  const nlohmann::json state = server.sensors_state();
+  const nlohmann::json state = http(server.http_port(), "GET", "/sensors").body;
   g_moving_tracker = -1;
   fleet.stop();
   server.stop();
