@@ -114,6 +114,7 @@ void SensorHubOptions::validate() const {
   positive("step_hz", step_hz);
   positive("hold_after_s", hold_after_s);
   positive("missing_after_s", missing_after_s);
+  positive("alive_timeout_s", alive_timeout_s);
   positive("keypoint_max_age_s", keypoint_max_age_s);
   positive("rate_window_s", rate_window_s);
   if (!(delay_s >= 0) || !std::isfinite(delay_s))
@@ -221,6 +222,12 @@ void SensorHub::set_signal(int k, int dbm) noexcept {
   sensors_[k].signal_dbm = dbm;
 }
 
+void SensorHub::note_alive(int k, std::int64_t t_ns) noexcept {
+  if (k < 0 || k >= static_cast<int>(sensors_.size())) return;
+  sensors_[k].alive_ns = std::max(sensors_[k].alive_ns, t_ns);
+  sensors_[k].has_alive = true;
+}
+
 void SensorHub::note_keypoints(std::int64_t t_ns) noexcept {
   last_keypoints_ns_ = t_ns;
   keypoints_fresh_ = true;
@@ -229,7 +236,10 @@ void SensorHub::note_keypoints(std::int64_t t_ns) noexcept {
 SensorState SensorHub::state_at(const Sensor& s, std::int64_t t_ns) const noexcept {
   if (s.count == 0) return SensorState::kWaiting;
   const double age_s = static_cast<double>(t_ns - s.history[(s.count - 1) % kHistory].t_ns) * 1e-9;
-  if (age_s > options_.missing_after_s) return SensorState::kMissing;
+  if (age_s > options_.missing_after_s) {
+    const bool alive = s.has_alive && static_cast<double>(t_ns - s.alive_ns) * 1e-9 <= options_.alive_timeout_s;
+    return alive ? SensorState::kHeld : SensorState::kMissing;
+  }
   if (age_s > options_.hold_after_s) return SensorState::kHeld;
   return SensorState::kLive;
 }

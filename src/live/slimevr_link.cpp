@@ -179,6 +179,8 @@ void SlimeVrLink::receive(const UdpPeer& from, std::span<const std::uint8_t> byt
   }
   if (n != 0) t->last_packet_number = n;
   t->last_heard_ns = t_ns;
+  for (int k : t->hub_sensor)  // any datagram: the tracker is alive (a still one sends few rotations)
+    if (k >= 0) hub_->note_alive(k, t_ns);
   for (int k = 0; k < datagram_.count; ++k) handle(*t, datagram_.messages[k], t_ns);
 }
 

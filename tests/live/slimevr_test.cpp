@@ -397,6 +397,13 @@ TEST(SensorHub, SilentSensorIsHeldThenMissing) {
   const auto health = hub.health(700 * kMs);
   EXPECT_EQ(health[4].state, SensorState::kMissing);
   EXPECT_EQ(health[0].state, SensorState::kLive);
+  // A source that says the sensor is alive (a still SlimeVR tracker's heartbeats): held, not missing,
+  // until alive_timeout_s after the last sign.
+  hub.note_alive(hub.sensor(SensorSource::kSlimeVr, ids6()[4]), 450 * kMs);
+  ASSERT_TRUE(hub.reading_at(4, 600 * kMs, q, acc, state));
+  EXPECT_EQ(state, SensorState::kHeld);
+  EXPECT_FALSE(hub.reading_at(4, 1451 * kMs, q, acc, state));
+  EXPECT_EQ(state, SensorState::kMissing);
 }
 
 TEST(SensorHub, StepsOn60HzGridOnlyOnceEverySiteHasSent) {
@@ -743,7 +750,8 @@ TEST(SlimeVrServer, ClosedCameraGoesImuOnlyWithinTheLimitAndASilentTrackerIsRepo
   });
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
   const nlohmann::json held = server.stats_json();
-  std::this_thread::sleep_for(std::chrono::milliseconds(600));
+  // Missing once both its readings (missing_after_s) and its datagrams (alive_timeout_s) have stopped.
+  std::this_thread::sleep_for(std::chrono::milliseconds(1100));
   const nlohmann::json missing = server.stats_json();
   const std::uint64_t poses_then = server.counters().poses.load();
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
@@ -752,7 +760,7 @@ TEST(SlimeVrServer, ClosedCameraGoesImuOnlyWithinTheLimitAndASilentTrackerIsRepo
   server.stop();
   EXPECT_EQ(held["sensors"][4]["state"], "held") << held["sensors"][4].dump();
   EXPECT_EQ(missing["sensors"][4]["state"], "missing") << missing["sensors"][4].dump();
-  EXPECT_GT(missing["sensors"][4]["age_ms"].get<double>(), 500.0);
+  EXPECT_GT(missing["sensors"][4]["age_ms"].get<double>(), 1000.0);
   EXPECT_EQ(missing["sensors"][3]["state"], "live");
   EXPECT_GT(poses_later, poses_then + 10);  // the other five keep the body moving
 

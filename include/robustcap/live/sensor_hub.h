@@ -9,8 +9,8 @@
 //   t_step has usually arrived. Per site, the readings either side of t_step are interpolated:
 //   orientations on the sphere (slerp), accelerations linearly. After the site's newest reading the
 //   newest is held (state kLive while the reading is not yet overdue, kHeld after `hold_after_s`);
-//   silent past `missing_after_s` the site is kMissing: its IMU is absent from the step (the engine
-//   holds its last reading) and /stats says so. No step is made before every site has sent a
+//   silent past `missing_after_s` (and its source silent past `alive_timeout_s`) the site is
+//   kMissing: its IMU is absent from the step (the engine holds its last reading) and /stats says so. No step is made before every site has sent a
 //   reading (the engine cannot start without all six).
 //
 // The steps come out as inertial IMU packets (packets.h), which the existing calibration (spec
@@ -74,8 +74,11 @@ struct SensorHubOptions {
   // reading repeated), seconds: 50 ms is three missed readings at 60 Hz.
   double hold_after_s = 0.05;
   // Silent longer than this, seconds: missing (absent from the steps; the engine holds its last
-  // reading; /stats reports it).
+  // reading; /stats reports it). Unless its source says it is alive (note_alive) within
+  // alive_timeout_s: then it is held however old its reading (SlimeVR firmware sends fewer rotations
+  // while a tracker lies still, and answers the server's heartbeats every 0.5 s).
   double missing_after_s = 0.5;
+  double alive_timeout_s = 1.0;     // the SlimeVR server's tracker timeout
   // Keypoints older than this count as confidence 0, seconds.
   double keypoint_max_age_s = 0.2;
   // The measured rate is over the readings of the last rate_window_s seconds.
@@ -125,6 +128,8 @@ class SensorHub {
   void set_latest_acceleration(int k, const Vec3f& acc_sensor) noexcept;
   void set_battery(int k, float fraction, float volts) noexcept;
   void set_signal(int k, int dbm) noexcept;
+  // Sensor k's source showed it is alive at t_ns without a new reading (a tracker's heartbeat).
+  void note_alive(int k, std::int64_t t_ns) noexcept;
   // Puts sensor `k` on site `imu` (IMU order), taking the site from the sensor that had it; imu -1
   // takes sensor k off its site. Set-up and guided assignment, not the per-reading path: allocates.
   void assign(int k, int imu);
@@ -169,6 +174,8 @@ class SensorHub {
     std::array<std::int64_t, kRateHistory> arrivals{};
     std::uint64_t count = 0;
     double turned_deg = 0;
+    std::int64_t alive_ns = 0;       // newest note_alive
+    bool has_alive = false;
     bool has_battery = false, has_signal = false;
     float battery_fraction = 0, battery_volts = 0;
     int signal_dbm = 0;

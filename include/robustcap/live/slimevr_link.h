@@ -12,7 +12,9 @@
 //   - keep_alive(), called often: every keepalive_s each tracker gets a heartbeat (1) and a ping
 //     (10, which it echoes); the firmware drops the connection after 3 s without any datagram from
 //     the server and goes back to the handshake. A tracker silent for timeout_s is reported timed
-//     out (its sensors' readings stop and the hub reports them held, then missing).
+//     out (its sensors' readings stop and the hub reports them held, then missing). Every datagram of
+//     a tracker tells the hub its sensors are alive (SensorHub::note_alive): the firmware sends fewer
+//     rotations while a tracker lies still (OPTIMIZE_UPDATES), which is held, not missing.
 //   - Packet numbers count up per tracker; a datagram whose number is not above the tracker's last
 //     is dropped (counted out_of_order), as the SlimeVR server does: readings carry no sensor time,
 //     so a late one is older than what already arrived. Number 0 (the echoed ping, old firmware) is
