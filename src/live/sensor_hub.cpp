@@ -262,6 +262,13 @@ bool SensorHub::reading_at(int imu, std::int64_t t_ns, Vec4f& q, Vec3f& acc, Sen
   for (std::uint64_t back = 1; back < kept; ++back) {
     const Reading& a = s.history[(s.count - 1 - back) % kHistory];
     if (a.t_ns <= t_ns) {
+      // Across a gap longer than hold_after_s the sensor sent nothing because it barely moved (SlimeVR
+      // firmware skips unchanged rotations): it stayed near `a` until shortly before `b`.
+      if (static_cast<double>(b->t_ns - a.t_ns) * 1e-9 > options_.hold_after_s) {
+        q = a.inertial_q_sensor;
+        acc = a.acc_inertial;
+        return true;
+      }
       const float u = b->t_ns > a.t_ns ? static_cast<float>(static_cast<double>(t_ns - a.t_ns) / static_cast<double>(b->t_ns - a.t_ns))
                                        : 1.0f;
       q = math::slerp(a.inertial_q_sensor, b->inertial_q_sensor, u);

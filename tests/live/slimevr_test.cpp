@@ -358,10 +358,14 @@ TEST(SensorHub, SlerpAtTheMidpointAndAccelerationsLinearInTheInertialFrame) {
   EXPECT_LT((acc - Vec3f(0.75f, std::sqrt(3.0f) / 4, 0)).norm(), 1e-6f) << acc.transpose();
   ASSERT_TRUE(hub.reading_at(2, 5 * kMs, q, acc, state));  // a quarter of the way
   EXPECT_LT((q - about_z(15 * deg)).norm(), 1e-6f);
+  // Across a gap longer than hold_after_s (a still SlimeVR tracker sends little): the earlier one.
+  hub.add_reading(k, 200 * kMs, about_z(90 * deg), Vec3f(1, 0, 0));
+  ASSERT_TRUE(hub.reading_at(2, 110 * kMs, q, acc, state));
+  EXPECT_LT((q - about_z(60 * deg)).norm(), 1e-6f);
   // A separate acceleration packet replaces the newest reading's acceleration, rotated by it.
   hub.set_latest_acceleration(k, Vec3f(0, 1, 0));
-  ASSERT_TRUE(hub.reading_at(2, 20 * kMs, q, acc, state));
-  EXPECT_LT((acc - Vec3f(-std::sqrt(3.0f) / 2, 0.5f, 0)).norm(), 1e-6f);
+  ASSERT_TRUE(hub.reading_at(2, 200 * kMs, q, acc, state));
+  EXPECT_LT((acc - Vec3f(-1, 0, 0)).norm(), 1e-6f);  // sensor y is inertial -x at 90 degrees about z
 }
 
 TEST(SensorHub, SilentSensorIsHeldThenMissing) {

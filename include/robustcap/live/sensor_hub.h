@@ -7,7 +7,8 @@
 //
 //   t_step runs on a fixed grid of 1/step_hz, `delay_s` behind the clock, so that a reading after
 //   t_step has usually arrived. Per site, the readings either side of t_step are interpolated:
-//   orientations on the sphere (slerp), accelerations linearly. After the site's newest reading the
+//   orientations on the sphere (slerp), accelerations linearly (across a gap longer than
+//   `hold_after_s` the earlier one is held instead: the sensor barely moved). After the site's newest reading the
 //   newest is held (state kLive while the reading is not yet overdue, kHeld after `hold_after_s`);
 //   silent past `missing_after_s` (and its source silent past `alive_timeout_s`) the site is
 //   kMissing: its IMU is absent from the step (the engine holds its last reading) and /stats says so. No step is made before every site has sent a
