@@ -60,6 +60,18 @@ robustcap_add_layer(fusion DEPS nn body)
 find_package(Ceres 2 REQUIRED)
 robustcap_add_layer(refine DEPS fusion PRIVATE_DEPS Ceres::ceres)
 robustcap_add_layer(eval DEPS fusion synth refine)
+# Camera intrinsics from chessboard views (spec §10.7) on Debian's OpenCV (libopencv-calib3d-dev,
+# -imgcodecs-dev, -videoio-dev; found directly: Debian ships OpenCV's CMake config only with the
+# whole libopencv-dev). Its own layer, linked by the CLI: nothing else depends on OpenCV.
+find_path(OPENCV_INCLUDE_DIR opencv2/calib3d.hpp PATH_SUFFIXES opencv4 REQUIRED)
+add_library(robustcap_opencv INTERFACE)
+target_include_directories(robustcap_opencv SYSTEM INTERFACE ${OPENCV_INCLUDE_DIR})
+foreach(module IN ITEMS calib3d imgcodecs videoio imgproc core)
+  find_library(OPENCV_${module}_LIBRARY opencv_${module} REQUIRED)
+  target_link_libraries(robustcap_opencv INTERFACE ${OPENCV_${module}_LIBRARY})
+endforeach()
+set_target_properties(robustcap_opencv PROPERTIES EXPORT_NAME opencv)
+robustcap_add_layer(camera DEPS io PRIVATE_DEPS robustcap_opencv)
 # HTTP and WebSocket of `robustcap serve` (Debian libcivetweb-dev). Debian's civetweb CMake config
 # names a /usr/bin/civetweb the package does not ship, so the library is found directly.
 find_path(CIVETWEB_INCLUDE_DIR civetweb.h REQUIRED)

@@ -6,7 +6,7 @@
 include(CMakePackageConfigHelpers)
 
 get_property(layer_targets GLOBAL PROPERTY ROBUSTCAP_LAYER_TARGETS)
-install(TARGETS ${layer_targets} robustcap_web robustcap_civetweb robustcap_core robustcap_estimator
+install(TARGETS ${layer_targets} robustcap_web robustcap_civetweb robustcap_opencv robustcap_core robustcap_estimator
         EXPORT robustcapTargets
         ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}

@@ -23,9 +23,11 @@ set(robustcap_fuzz_numpy_pickle_seeds ${data}/refine/gmm_py2.pkl ${data}/refine/
 set(robustcap_fuzz_asf_amc_seeds ${data}/motion/tiny.asf ${data}/motion/tiny.amc
     ${data}/motion/broken/asf_limits_before_dof.asf)
 
+set(robustcap_fuzz_camera_intrinsics_seeds ${data}/io/camera.json ${data}/io/broken_camera_off_image.json)
+
 set(ROBUSTCAP_FUZZ_MUTATIONS 20000 CACHE STRING "Mutations per CTest fuzz run (without libFuzzer)")
 
-foreach(name packet slimevr npy npz recording take safetensors torch_checkpoint numpy_pickle bvh asf_amc)
+foreach(name packet slimevr npy npz recording take safetensors torch_checkpoint numpy_pickle bvh asf_amc camera_intrinsics)
   set(target fuzz_${name})
   add_executable(${target} ${name}_fuzz.cpp)
   target_include_directories(${target} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

@@ -18,6 +18,7 @@ packages=(
   nodejs
   clang libclang-rt-14-dev
   libceres-dev pybind11-dev python3-pytest
+  libopencv-calib3d-dev libopencv-imgcodecs-dev libopencv-videoio-dev
 )
 
 missing=()
