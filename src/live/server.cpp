@@ -399,8 +399,15 @@ struct Server::Impl {
     std::array<std::uint8_t, 512> step_bytes;
     Packet step_packet, expiry;
     std::int64_t keypoints_noted_ns = 0;
+    // The periodic stats line comes from the UDP thread; without one, from here.
+    const bool log_stats = udp_fd < 0 && !options.quiet && options.stats_log_interval_s > 0;
+    auto next_log = std::chrono::steady_clock::now() + std::chrono::duration<double>(options.stats_log_interval_s);
     pollfd p{slimevr_fd, POLLIN, 0};
     while (running.load()) {
+      if (log_stats && std::chrono::steady_clock::now() >= next_log) {
+        std::fprintf(stderr, "%s\n", stats_line().c_str());
+        next_log += std::chrono::duration<double>(options.stats_log_interval_s);
+      }
       if (::poll(&p, 1, 2) > 0 && (p.revents & POLLIN)) {
         for (;;) {
           sockaddr_in from{};
@@ -546,7 +553,23 @@ struct Server::Impl {
                   static_cast<unsigned long long>(counters.rejected.load()),
                   static_cast<unsigned long long>(counters.viewer_clients.load()),
                   static_cast<unsigned long long>(counters.unity_clients.load()));
-    return line;
+    std::string out = line;
+    if (hub) {  // the sensors at a glance: "sensors 6 (6 live, 0 held, 0 missing, 0 waiting; 6 on sites), slimevr 6 trackers"
+      std::lock_guard lock(hub_mutex);
+      std::array<int, 4> by_state{};
+      int on_sites = 0;
+      const std::vector<SensorHealth> health = hub->health(steady_ns());
+      for (const SensorHealth& h : health) {
+        ++by_state[static_cast<std::size_t>(h.state)];
+        on_sites += h.imu >= 0;
+      }
+      std::snprintf(line, sizeof line, ", sensors %zu (%d live, %d held, %d missing, %d waiting; %d on sites), slimevr %d trackers",
+                    health.size(), by_state[static_cast<int>(SensorState::kLive)], by_state[static_cast<int>(SensorState::kHeld)],
+                    by_state[static_cast<int>(SensorState::kMissing)], by_state[static_cast<int>(SensorState::kWaiting)], on_sites,
+                    slimevr->tracker_count());
+      out += line;
+    }
+    return out;
   }
 
   // ---- civetweb callbacks ----
