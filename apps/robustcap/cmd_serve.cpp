@@ -15,6 +15,7 @@
 #include "robustcap/base/error.h"
 #include "robustcap/body/body_model.h"
 #include "robustcap/fusion/method_weights.h"
+#include "robustcap/io/camera_intrinsics.h"
 #include "robustcap/live/calibration.h"
 #include "robustcap/live/server.h"
 
@@ -22,7 +23,7 @@ namespace robustcap::cli {
 namespace {
 
 struct ServeArgs {
-  std::string weights, body, calibration, origin = "start", precision, sensors;
+  std::string weights, body, calibration, origin = "start", precision, sensors, camera;
   std::vector<float> vmc_offset;
   live::ServerOptions server;
   int max_subjects = 4;
@@ -43,6 +44,7 @@ int run_serve(ServeArgs& args) {
   std::optional<live::Calibration> calibration;
   if (!args.calibration.empty()) calibration = live::load_calibration(args.calibration);
   if (!args.sensors.empty()) args.server.sensors = live::load_sensor_assignments(args.sensors);
+  if (!args.camera.empty()) args.server.camera = io::read_camera_intrinsics(args.camera);
   args.server.output_frame.origin = output_origin(args.origin);
   if (!args.vmc_offset.empty()) args.server.vmc.offset = math::Vec3f(args.vmc_offset[0], args.vmc_offset[1], args.vmc_offset[2]);
   live::EngineOptions engine;
@@ -148,6 +150,10 @@ const CommandRegistration registration("serve", 60, [](CLI::App& app) -> RunFunc
   app.add_option("--sensors-out", args->server.sensors_output,
                  "Save the sensors' sites to FILE after each guided assignment (the viewer's sensors panel, POST "
                  "/sensors); `--sensors FILE` loads it next time");
+  app.add_option("--camera", args->camera,
+                 "The camera's intrinsics (camera.json of `robustcap camera calibrate`): the capture page uses its K,\n"
+                 "scaled to the video size, instead of guessing one from a field of view (GET /camera)")
+      ->check(CLI::ExistingFile);
   app.add_option("--keypoint-max-age-s", args->server.sensor_hub.keypoint_max_age_s,
                  "With --slimevr-port: keypoints older than this count as confidence 0 (IMU only)")
       ->capture_default_str();

@@ -493,6 +493,21 @@ struct Server::Impl {
     assignment->start(*hub, imu, steady_ns());
   }
 
+  static int on_camera(mg_connection* c, void* self) {
+    const std::optional<io::CameraIntrinsics>& camera = static_cast<Impl*>(self)->options.camera;
+    if (!camera) {
+      send_json(c, 404, {{"error", "no calibrated camera: start serve with --camera FILE (robustcap camera calibrate)"}});
+      return 404;
+    }
+    nlohmann::json k = nlohmann::json::array();
+    for (int r = 0; r < 3; ++r) k.push_back({camera->K(r, 0), camera->K(r, 1), camera->K(r, 2)});
+    send_json(c, 200, {{"K", k},
+                       {"image_size", {camera->width_px, camera->height_px}},
+                       {"distortion", camera->distortion},
+                       {"reprojection_rms_px", camera->reprojection_rms_px},
+                       {"views", camera->views}});
+    return 200;
+  }
   static int on_sensors(mg_connection* c, void* self) {
     Impl* s = static_cast<Impl*>(self);
     const mg_request_info* info = mg_get_request_info(c);
@@ -583,7 +598,11 @@ struct Server::Impl {
   static void send_json(mg_connection* c, int code, const nlohmann::json& j) {
     const std::string text = j.dump();
     mg_printf(c, "HTTP/1.1 %d %s\r\nContent-Type: application/json\r\nCache-Control: no-store\r\nContent-Length: %zu\r\n\r\n",
-              code, code == 200 ? "OK" : code == 409 ? "Conflict" : code == 500 ? "Internal Server Error" : "Bad Request", text.size());
+              code, code == 200   ? "OK"
+              : code == 404 ? "Not Found"
+              : code == 409 ? "Conflict"
+              : code == 500 ? "Internal Server Error"
+                            : "Bad Request", text.size());
     mg_write(c, text.data(), text.size());
   }
   // A request's body, at most 4 KB (the JSON requests of /calibration and /take are a few bytes).
@@ -892,6 +911,7 @@ void Server::start() {
     mg_set_request_handler(s.http, "/calibration", &Impl::on_calibration, &s);
     mg_set_request_handler(s.http, "/take", &Impl::on_take, &s);
     mg_set_request_handler(s.http, "/sensors", &Impl::on_sensors, &s);
+    mg_set_request_handler(s.http, "/camera", &Impl::on_camera, &s);
     mg_set_request_handler(s.http, "/", &Impl::on_asset, &s);
     mg_set_websocket_handler(s.http, "/ws/viewer", &Impl::ws_connect, &Impl::viewer_ready, &Impl::viewer_data,
                              &Impl::viewer_close, &s);

@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cli_runner.h"
+#include "robustcap/io/camera_intrinsics.h"
 #include "serve_process.h"
 
 namespace fs = std::filesystem;
@@ -87,8 +88,17 @@ TEST_F(LiveViewer, ConnectsReceivesPosesAndDrawsAMovingBody) {
 TEST_F(LiveViewer, CapturePageSendsMediaPipeKeypointsFromAVideoFile) {
   if (!have_browser() || !fs::exists(kSource / "web" / "node_modules" / "@mediapipe" / "pose" / "pose.js"))
     GTEST_SKIP() << "needs node, /usr/bin/chromium and web/node_modules with @mediapipe/pose (scripts/setup.sh)";
+  // A calibrated camera (what `camera calibrate` writes) at twice the video's 480 x 360: the page
+  // must send its K scaled to the video, not the field-of-view guess.
+  io::CameraIntrinsics camera;
+  camera.K << 1100.0, 0.0, 470.0, 0.0, 1090.0, 362.0, 0.0, 0.0, 1.0;
+  camera.width_px = 960;
+  camera.height_px = 720;
+  camera.reprojection_rms_px = 0.25;
+  camera.views = 20;
+  io::write_camera_intrinsics(dir_ / "camera.json", camera);
   const std::string line = server_.start(dir_, {"--weights", kWeights.string(), "--udp-port", "-1", "--http-port", "0",
-                                                "--unity-port", "-1", "-q"});
+                                                "--unity-port", "-1", "--camera", (dir_ / "camera.json").string(), "-q"});
   ASSERT_FALSE(line.empty()) << server_.errors();
   const int http_port = port_after(line, "http://127.0.0.1:");
   ASSERT_GT(http_port, 0) << line;
@@ -115,6 +125,13 @@ TEST_F(LiveViewer, CapturePageSendsMediaPipeKeypointsFromAVideoFile) {
   EXPECT_GT(r["visibility"].get<double>(), 0.3) << out;
   // Every MediaPipe file came from the server (capture_check fails on any other origin).
   EXPECT_FALSE(r["mediapipe_files"].empty()) << out;
+  // The packets carried the calibrated K at the video's size (half of 960 x 720).
+  ASSERT_TRUE(r["K"].is_array()) << out;
+  EXPECT_DOUBLE_EQ(r["K"][0][0].get<double>(), 550.0) << out;
+  EXPECT_DOUBLE_EQ(r["K"][1][1].get<double>(), 545.0) << out;
+  EXPECT_DOUBLE_EQ(r["K"][0][2].get<double>(), 235.0) << out;
+  EXPECT_DOUBLE_EQ(r["K"][1][2].get<double>(), 181.0) << out;
+  EXPECT_NE(r["K_source"].get<std::string>().find("calibrated camera (960 × 720"), std::string::npos) << out;
   std::printf("%s", out.c_str());
 }
 

@@ -47,7 +47,8 @@ struct HttpReply {
   nlohmann::json body;
 };
 // One HTTP/1.0-style request over loopback (the server closes after replying).
-HttpReply http(int port, const std::string& method, const std::string& body = "") {
+HttpReply http(int port, const std::string& method, const std::string& body = "",
+               const std::string& path = "/calibration") {
   const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
   sockaddr_in a{};
   a.sin_family = AF_INET;
@@ -60,7 +61,7 @@ HttpReply http(int port, const std::string& method, const std::string& body = ""
     ::close(fd);
     return reply;
   }
-  const std::string request = method + " /calibration HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\nContent-Length: " +
+  const std::string request = method + " " + path + " HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\nContent-Length: " +
                               std::to_string(body.size()) + "\r\n\r\n" + body;
   (void)::send(fd, request.data(), request.size(), MSG_NOSIGNAL);
   std::string response;
@@ -95,6 +96,37 @@ ServerOptions quick_options() {
   o.calibration_flow.hold_s = 0.6;
   o.calibration_flow.tries = 1;
   return o;
+}
+
+// GET /camera: the calibrated camera of ServerOptions::camera for the capture page, 404 without one.
+TEST(ServerCamera, GetCameraGivesTheCalibratedCameraOr404) {
+  {
+    Server server(weights(), model(), std::nullopt, EngineOptions{}, quick_options());
+    server.start();
+    const HttpReply r = http(server.http_port(), "GET", "", "/camera");
+    EXPECT_EQ(r.code, 404);
+    EXPECT_THAT(r.body["error"].get<std::string>(), HasSubstr("--camera FILE"));
+  }
+  ServerOptions options = quick_options();
+  io::CameraIntrinsics camera;
+  camera.K << 912.5, 0.0, 641.25, 0.0, 908.0, 359.5, 0.0, 0.0, 1.0;
+  camera.width_px = 1280;
+  camera.height_px = 720;
+  camera.distortion = {0.125, -0.25, 0.0, 0.0, 0.0};
+  camera.reprojection_rms_px = 0.375;
+  camera.views = 21;
+  options.camera = camera;
+  Server server(weights(), model(), std::nullopt, EngineOptions{}, options);
+  server.start();
+  const HttpReply r = http(server.http_port(), "GET", "", "/camera");
+  ASSERT_EQ(r.code, 200);
+  for (int row = 0; row < 3; ++row) {
+    for (int col = 0; col < 3; ++col) EXPECT_EQ(r.body["K"][row][col].get<double>(), camera.K(row, col));
+  }
+  EXPECT_EQ(r.body["image_size"], nlohmann::json::array({1280, 720}));
+  EXPECT_EQ(r.body["distortion"][1].get<double>(), -0.25);
+  EXPECT_EQ(r.body["reprojection_rms_px"].get<double>(), 0.375);
+  EXPECT_EQ(r.body["views"].get<int>(), 21);
 }
 
 TEST(ServerCalibration, ViewerFlowCalibratesInstallsAndSaves) {

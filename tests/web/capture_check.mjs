@@ -1,8 +1,9 @@
 // Runs the capture page of a running `robustcap serve` in headless Chromium on a video file:
 //   node tests/web/capture_check.mjs http://127.0.0.1:PORT/capture VIDEO OUT_DIR [CHROMIUM]
 // Waits for MediaPipe Pose to load (every file from the server), chooses VIDEO in the file input,
-// starts, waits for the video to finish, then prints one JSON line {frames, detected, sent,
-// visibility, stats} (stats: the server's /stats afterwards) and saves OUT_DIR/capture.png. Fails
+// starts, waits for the video to finish, then prints one JSON line {K, K_source, camera, frames,
+// detected, sent, visibility, stats} (K: what the last packet carried; camera: what the page's
+// GET /camera gave; stats: the server's /stats afterwards) and saves OUT_DIR/capture.png. Fails
 // (exit 1) on a page error, a request outside the server, no frame processed or no packet sent.
 // Console errors are reported but MediaPipe's wasm logs some harmless ones, so they are listed, not
 // fatal. playwright-core comes from web/node_modules (npm ci in web/).
@@ -36,7 +37,8 @@ async function checkCapture(page, problems) {
   const state = await page.evaluate(() => ({ ...window.robustcapCapture }));
   const stats = await page.evaluate(async () => (await fetch('/stats', { cache: 'no-store' })).json());
   await page.screenshot({ path: join(outDir, 'capture.png') });
-  Object.assign(summary, { frames: state.frames, detected: state.detected, sent: state.sent, visibility: state.lastVisibility,
+  Object.assign(summary, { K: state.K, K_source: state.K_source, camera: state.camera,
+                           frames: state.frames, detected: state.detected, sent: state.sent, visibility: state.lastVisibility,
                            errors: state.errors, stats: { received: stats.received, accepted: stats.accepted,
                            dropped: stats.dropped, rejected: stats.rejected },
                            mediapipe_files: [...fetched].filter(p => p.startsWith('/mediapipe/')).sort(),

@@ -34,7 +34,10 @@
 // {"enabled", "assignment": the flow's state, "sensors": as in /stats, "assignments": the sites'
 // sensors as a sensors file lists them}; each finished assignment is saved to sensors_output if set.
 //
-// HTTP: /stats (JSON counters), /calibration, /take, /sensors, /ws/viewer (WebSocket: one JSON message per pose), /ws/capture
+// GET /camera returns the calibrated camera (ServerOptions::camera, `serve --camera FILE`): {"K",
+// "image_size", "distortion", "reprojection_rms_px", "views"}, which the capture page scales to its
+// video; 404 {"error"} without one (the page then guesses K from a field of view).
+// HTTP: /stats (JSON counters), /calibration, /take, /sensors, /camera, /ws/viewer (WebSocket: one JSON message per pose), /ws/capture
 // (WebSocket: sensor packets in, any encoding of packets.h), / and /capture (the browser pages).
 #include <atomic>
 #include <cstdint>
@@ -45,6 +48,7 @@
 
 #include <nlohmann/json_fwd.hpp>
 
+#include "robustcap/io/camera_intrinsics.h"
 #include "robustcap/live/calibration_flow.h"
 #include "robustcap/live/engine.h"
 #include "robustcap/live/output_frame.h"
@@ -87,6 +91,9 @@ struct ServerOptions {
   SensorAssignments sensors;             // which sensor sits on which site (serve --sensors FILE)
   SensorAssignmentOptions sensor_assignment;  // the guided assignment of POST /sensors
   std::string sensors_output;            // where the assignments are saved after each guided one; empty = not saved
+  // The camera's measured intrinsics (`robustcap camera calibrate`, io/camera_intrinsics.h): what
+  // GET /camera gives the capture page; none = 404, and the page falls back to a field-of-view guess.
+  std::optional<io::CameraIntrinsics> camera;
   // Throws robustcap::Error(kValue) naming the field.
   void validate() const;
 };
