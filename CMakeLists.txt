@@ -62,7 +62,8 @@ robustcap_add_layer(refine DEPS fusion PRIVATE_DEPS Ceres::ceres)
 robustcap_add_layer(eval DEPS fusion synth refine)
 # Camera intrinsics from chessboard views (spec §10.7) on Debian's OpenCV (libopencv-calib3d-dev,
 # -imgcodecs-dev, -videoio-dev; found directly: Debian ships OpenCV's CMake config only with the
-# whole libopencv-dev). Its own layer, linked by the CLI: nothing else depends on OpenCV.
+# whole libopencv-dev). Its own layer, part of robustcap::core; the estimator and the live server
+# do not depend on OpenCV.
 find_path(OPENCV_INCLUDE_DIR opencv2/calib3d.hpp PATH_SUFFIXES opencv4 REQUIRED)
 add_library(robustcap_opencv INTERFACE)
 target_include_directories(robustcap_opencv SYSTEM INTERFACE ${OPENCV_INCLUDE_DIR})
@@ -88,7 +89,7 @@ include(RobustcapWebAssets)
 include(RobustcapLiveAssets)
 
 add_library(robustcap_core INTERFACE)
-target_link_libraries(robustcap_core INTERFACE robustcap::live)
+target_link_libraries(robustcap_core INTERFACE robustcap::live robustcap::camera)
 add_library(robustcap::core ALIAS robustcap_core)
 set_target_properties(robustcap_core PROPERTIES EXPORT_NAME core)
 # What embedding the estimator needs (body, nn, fusion, io, math, base): no web server, no eval.

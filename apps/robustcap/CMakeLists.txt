@@ -2,7 +2,7 @@
 # so adding a command never touches main.cpp.
 file(GLOB command_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cmd_*.cpp)
 add_executable(robustcap main.cpp command_registry.cpp ${command_sources})
-target_link_libraries(robustcap PRIVATE robustcap::core robustcap::camera CLI11::CLI11)
+target_link_libraries(robustcap PRIVATE robustcap::core CLI11::CLI11)
 target_compile_options(robustcap PRIVATE -Wall -Wextra)
 target_compile_definitions(robustcap PRIVATE ROBUSTCAP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
