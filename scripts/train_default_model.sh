@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Rebuilds models/default.safetensors (models/README.md) from the CMU corpus: about 2 hours on a
+# Rebuilds models/default.safetensors (models/README.md) from the CMU corpus: about 2.2 hours on a
 # 2-core CPU with AVX-512 BF16, resumable.
 #
 #   tar xJf ../shared/data/cmu-corpus/cmu-corpus.tar.xz -C build/   # once: the corpus, outside git

@@ -45,7 +45,7 @@ CpuShape cpu_shape(Net net) {
   switch (net) {
     case Net::kRnn2: return {256, 30};
     case Net::kRnn3: return {128, 25};
-    case Net::kRnn4: return {384, 30};
+    case Net::kRnn4: return {384, 50};
     case Net::kRnn6: return {192, 25};
     case Net::kRnn7: return {256, 30};
     case Net::kRnn8: return {128, 12};
