@@ -38,11 +38,13 @@ void matvec_batch(const PackedMatrix& w, const float* const* xs, int count, cons
 void matvec_batch(KernelPath path, const PackedMatrix& w, const float* const* xs, int count, const float* bias,
                   float* const* ys) noexcept;
 
-// bf16 weights: each weight widened to fp32 (exact) and then the fp32 kernel's arithmetic in its
-// order, so the same bits as matvec() on a PackedMatrix holding the bf16-rounded weights, on every
-// path. (AVX512-BF16's vdpbf16ps is not used: it rounds x to bf16 too and pairs products before
-// adding, which would make that path differ from the others; the step is memory-bound, so the
-// widening costs no time.)
+// bf16 weights: each weight widened to fp32 (exact), then one fused multiply-add per product
+// (acc = fma(w, x, acc), a single rounding) in the fp32 kernel's order (the same 16 lanes, columns
+// in order within a lane, the same reduction tree), so every path gives the same bits, within float
+// rounding of matvec() on a PackedMatrix holding the bf16-rounded weights (which rounds each
+// product before adding it). The AVX2 path needs FMA. (AVX512-BF16's vdpbf16ps is not used: it
+// rounds x to bf16 too and pairs products before adding, which would make that path differ from the
+// others.)
 void matvec(const PackedBf16Matrix& w, const float* x, const float* bias, float* y) noexcept;
 void matvec(KernelPath path, const PackedBf16Matrix& w, const float* x, const float* bias, float* y) noexcept;
 void matvec_batch(const PackedBf16Matrix& w, const float* const* xs, int count, const float* bias,

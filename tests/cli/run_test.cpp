@@ -124,9 +124,11 @@ TEST_F(RunCommandCli, PrecisionSelectsTheWeightsArithmetic) {
 }
 
 // import-weights --precision bf16 stores the step matrices as BF16 (a smaller file) and marks it:
-// the file runs as bf16 by default with the bits of `--precision bf16` on the checkpoint, and
-// since the bf16 path is the fp32 arithmetic on bf16-rounded weights, also at --precision fp32.
-// int8 is refused (quantised at load only).
+// the file runs as bf16 by default with the bits of `--precision bf16` on the checkpoint. At
+// --precision fp32 it runs the fp32 kernels on its bf16-rounded weights, which differ from the bf16
+// kernels only in rounding each product before adding it (the bf16 kernels fuse them): close to the
+// bf16 run, and much closer to it than the checkpoint's fp32 run. int8 is refused (quantised at load
+// only).
 TEST_F(RunCommandCli, ImportWeightsInBf16RunsAsBf16) {
   const fs::path s = sensors("seq_a_first_frame");
   const fs::path pt = kReference / "weights.pt", f32 = dir_ / "w.safetensors", b16 = dir_ / "w_bf16.safetensors";
@@ -140,12 +142,24 @@ TEST_F(RunCommandCli, ImportWeightsInBf16RunsAsBf16) {
     const Result r = cli("run " + s.string() + " --weights " + weights.string() + " --body " + kBody.string() + " -o " +
                          out.string() + extra);
     EXPECT_EQ(r.exit_code, 0) << r.err;
-    return slurp(out);
+    return out;
   };
-  const std::string reference_bf16 = run(pt, " --precision bf16", "a.npz");
-  EXPECT_EQ(run(b16, "", "b.npz"), reference_bf16);
-  EXPECT_EQ(run(b16, " --precision fp32", "c.npz"), reference_bf16);
-  EXPECT_NE(run(pt, "", "d.npz"), reference_bf16);
+  const fs::path reference_bf16 = run(pt, " --precision bf16", "a.npz");
+  EXPECT_EQ(slurp(run(b16, "", "b.npz")), slurp(reference_bf16));
+  const auto pose = [](const fs::path& file) { return io::read_npz(file).at("pose").to_f32(); };
+  const auto worst = [](const std::vector<float>& a, const std::vector<float>& b) {
+    double d = 0;
+    for (std::size_t i = 0; i < a.size(); ++i) d = std::max(d, double(std::abs(a[i] - b[i])));
+    return d;
+  };
+  const std::vector<float> bf16 = pose(reference_bf16);
+  const double unfused = worst(pose(run(b16, " --precision fp32", "c.npz")), bf16);
+  const double fp32 = worst(pose(run(pt, "", "d.npz")), bf16);
+  std::printf("[bf16 file] worst pose entry against --precision bf16: at fp32 %.2e, the checkpoint at fp32 %.2e\n",
+              unfused, fp32);
+  EXPECT_GT(fp32, 0.0);
+  EXPECT_LT(unfused, 1e-4);
+  EXPECT_LT(unfused, 0.1 * fp32);
   const Result int8 = cli("import-weights " + pt.string() + " -o " + (dir_ / "x.safetensors").string() + " --precision int8");
   EXPECT_EQ(int8.exit_code, 2);
 }
