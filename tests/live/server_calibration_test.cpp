@@ -2,9 +2,6 @@
 // packets of a rig with known mounting offsets are fed through the server's packet path, GET
 // follows the phases to "done" with per-IMU residuals; the calibration is then installed (inertial
 // packets give poses) and saved. Bad requests and a calibration during a recording are refused.
-#include <arpa/inet.h>
-#include <netinet/in.h>
-#include <sys/socket.h>
 #include <unistd.h>
 
 #include <gmock/gmock.h>
@@ -19,6 +16,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "live/loopback_http.h"
 #include "live/synthetic_imu_rig.h"
 #include "robustcap/base/error.h"
 #include "robustcap/live/packets.h"
@@ -42,36 +40,10 @@ const body::BodyModel& model() {
   return b;
 }
 
-struct HttpReply {
-  int code = 0;
-  nlohmann::json body;
-};
-// One HTTP/1.0-style request over loopback (the server closes after replying).
-HttpReply http(int port, const std::string& method, const std::string& body = "",
-               const std::string& path = "/calibration") {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_port = htons(static_cast<std::uint16_t>(port));
-  ::inet_pton(AF_INET, "127.0.0.1", &a.sin_addr);
-  timeval timeout{5, 0};
-  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof timeout);
-  HttpReply reply;
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) {
-    ::close(fd);
-    return reply;
-  }
-  const std::string request = method + " " + path + " HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\nContent-Length: " +
-                              std::to_string(body.size()) + "\r\n\r\n" + body;
-  (void)::send(fd, request.data(), request.size(), MSG_NOSIGNAL);
-  std::string response;
-  char buffer[4096];
-  for (ssize_t n; (n = ::recv(fd, buffer, sizeof buffer, 0)) > 0;) response.append(buffer, static_cast<std::size_t>(n));
-  ::close(fd);
-  if (response.rfind("HTTP/1.1 ", 0) == 0) reply.code = std::stoi(response.substr(9, 3));
-  const auto start = response.find("\r\n\r\n");
-  if (start != std::string::npos) reply.body = nlohmann::json::parse(response.substr(start + 4), nullptr, false);
-  return reply;
+using testing::HttpReply;
+// GET or POST /calibration.
+HttpReply http(int port, const std::string& method, const std::string& body = "") {
+  return testing::http(port, method, "/calibration", body);
 }
 
 std::vector<std::uint8_t> inertial_packet(const RawImuFrame& frame, std::uint32_t seq) {
@@ -103,7 +75,7 @@ TEST(ServerCamera, GetCameraGivesTheCalibratedCameraOr404) {
   {
     Server server(weights(), model(), std::nullopt, EngineOptions{}, quick_options());
     server.start();
-    const HttpReply r = http(server.http_port(), "GET", "", "/camera");
+    const HttpReply r = testing::http(server.http_port(), "GET", "/camera");
     EXPECT_EQ(r.code, 404);
     EXPECT_THAT(r.body["error"].get<std::string>(), HasSubstr("--camera FILE"));
   }
@@ -118,7 +90,7 @@ TEST(ServerCamera, GetCameraGivesTheCalibratedCameraOr404) {
   options.camera = camera;
   Server server(weights(), model(), std::nullopt, EngineOptions{}, options);
   server.start();
-  const HttpReply r = http(server.http_port(), "GET", "", "/camera");
+  const HttpReply r = testing::http(server.http_port(), "GET", "/camera");
   ASSERT_EQ(r.code, 200);
   for (int row = 0; row < 3; ++row) {
     for (int col = 0; col < 3; ++col) EXPECT_EQ(r.body["K"][row][col].get<double>(), camera.K(row, col));

@@ -16,6 +16,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "live/loopback_http.h"
 #include "live/slimevr_tracker_sim.h"
 #include "live/synthetic_imu_rig.h"
 #include "robustcap/fusion/sequence_runner.h"
@@ -533,36 +534,8 @@ ServerOptions slimevr_server_options(int port, SensorAssignments sensors) {
   return o;
 }
 
-struct HttpReply {
-  int code = 0;
-  nlohmann::json body;
-};
-// One request to the server's HTTP port over loopback (it closes after replying).
-HttpReply http(int port, const std::string& method, const std::string& path, const std::string& body = "") {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_port = htons(static_cast<std::uint16_t>(port));
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  timeval timeout{5, 0};
-  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof timeout);
-  HttpReply reply;
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) {
-    ::close(fd);
-    return reply;
-  }
-  const std::string request = method + " " + path + " HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\nContent-Length: " +
-                              std::to_string(body.size()) + "\r\n\r\n" + body;
-  (void)::send(fd, request.data(), request.size(), MSG_NOSIGNAL);
-  std::string response;
-  char buffer[4096];
-  for (ssize_t n; (n = ::recv(fd, buffer, sizeof buffer, 0)) > 0;) response.append(buffer, static_cast<std::size_t>(n));
-  ::close(fd);
-  if (response.rfind("HTTP/1.1 ", 0) == 0) reply.code = std::stoi(response.substr(9, 3));
-  const auto start = response.find("\r\n\r\n");
-  if (start != std::string::npos) reply.body = nlohmann::json::parse(response.substr(start + 4), nullptr, false);
-  return reply;
-}
+using testing::http;
+using testing::HttpReply;
 
 bool wait_for(const std::function<bool()>& done, double seconds) {
   const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
