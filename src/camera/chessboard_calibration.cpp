@@ -30,7 +30,7 @@ struct Found {
 class Detector {
  public:
   Detector(const ChessboardCalibrationOptions& options, ChessboardCalibration& result)
-      : options_(options), result_(result), pattern_(options.board.inner_cols, options.board.inner_rows) {}
+      : result_(result), pattern_(options.board.inner_cols, options.board.inner_rows) {}
 
   void add(const cv::Mat& image, std::string source, const std::filesystem::path& file) {
     cv::Mat gray;
@@ -66,7 +66,6 @@ class Detector {
   cv::Size size() const { return size_; }
 
  private:
-  const ChessboardCalibrationOptions& options_;
   ChessboardCalibration& result_;
   cv::Size pattern_;
   cv::Size size_{0, 0};
