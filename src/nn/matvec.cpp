@@ -408,24 +408,119 @@ __attribute__((always_inline)) inline void matvec_vector_body(const Matrix& w, c
   }
 }
 
-// Batch body: per row block, vectors in groups of kGroup share each weight load.
+// The batch kernels' walk over a block. Per row block, vectors in groups of kGroup share each
+// weight load (the line is loaded once and kept in a register: GCC would otherwise fold it into
+// each group member's multiply as a memory operand and load it kGroup times). Two measures keep
+// the block's reuse in the L1 cache and its first read off the critical path:
+// - Column segments. A block of a wide matrix (8 rows x 2560 columns = 80 KB at the paper's
+//   rnn4) does not fit the L1 data cache (48 KB on Zen 5) beside the inputs, so each group's pass
+//   over the whole block would read it again from L2. The block is walked in segments of at most
+//   about kSegmentChunks chunks (24 KB), every group over a segment before the next segment; a
+//   group's accumulators wait in `held` between segments. Each accumulator still adds the same
+//   products in column order, so the bits are those of matvec().
+// - The next block ahead. Each chunk step of group pass g also prefetches line g * chunks + k of
+//   the next block into L2, so with kMaxStepBatch vectors (8 passes of 2) the whole next block is
+//   on its way while this one is computed (without it, each block's first pass waits on memory).
+// Measured on the development machine (Zen 5, 1 thread, 16 vectors, matrices of 67-105 MB, bits
+// unchanged): 42-53 GMAC/s before, 54-67 after (2048-5120 rows, 1024-2560 columns).
+inline constexpr int kSegmentChunks = 48;
+inline constexpr int kHeldVectors = 16;  // vectors whose accumulators wait between segments
+
+// Chunks per segment for a block of `chunks`: one segment up to 1.5 kSegmentChunks, otherwise
+// equal segments of at most about kSegmentChunks.
+constexpr int segment_chunks(int chunks) noexcept {
+  if (chunks <= kSegmentChunks * 3 / 2) return chunks;
+  const int segments = (chunks + kSegmentChunks - 1) / kSegmentChunks;
+  return (chunks + segments - 1) / segments;
+}
+
+__attribute__((always_inline)) inline void keep_in_register(Zmm16& w) noexcept { asm("" : "+v"(w.v)); }
+__attribute__((always_inline)) inline void keep_in_register(Ymm16& w) noexcept {
+  asm("" : "+v"(w.lo));
+  asm("" : "+v"(w.hi));
+}
+
+// Adds the products of chunks [k0, k1) of `block` for kGroup vectors to acc; `ahead` walks lines
+// of the next block (one prefetch per chunk).
+template <class Vec, int kGroup>
+__attribute__((always_inline)) inline void segment_products(const PackedMatrix& w, int block, int k0, int k1,
+                                                            const float* const* xs, const float* ahead,
+                                                            Vec (&acc)[kGroup][kBlockRows]) noexcept {
+  const float* p = w.data() + (static_cast<std::size_t>(block) * w.chunks() + k0) * kBlockRows * kLanes;
+  for (int k = k0; k < k1; ++k) {
+    Vec xk[kGroup];
+    for (int g = 0; g < kGroup; ++g) xk[g] = Vec::load(xs[g] + k * kLanes);  // in L1
+    prefetch_chunk(p);
+#if defined(__GNUC__)
+    __builtin_prefetch(ahead, 0, 2);  // a prefetch never faults: past the last block is harmless
+#endif
+    ahead += kLanes;
+    for (int r = 0; r < kBlockRows; ++r) {
+      Vec wr = Vec::load(p + r * kLanes);
+      keep_in_register(wr);
+      for (int g = 0; g < kGroup; ++g) acc[g][r].add_product(wr, xk[g]);
+    }
+    p += kBlockRows * kLanes;
+  }
+}
+
+// The pass of kSize vectors from v over chunks [k0, k1) of a block: starts from zero or from
+// `held` (slot = v's place in its window), ends in `held` or, after the last segment, in ys.
+struct SegmentPass {
+  int block, k0, k1, chunks, row0, rows, slot;
+  const float* ahead;
+};
+
+template <class Vec, int kSize>
+__attribute__((always_inline)) inline void segment_pass(const PackedMatrix& w, const SegmentPass& s,
+                                                        const float* const* xs, const float* bias, float* const* ys,
+                                                        Vec (&held)[kHeldVectors][kBlockRows]) noexcept {
+  Vec acc[kSize][kBlockRows];
+  for (int g = 0; g < kSize; ++g) {
+    for (int r = 0; r < kBlockRows; ++r) acc[g][r] = s.k0 == 0 ? Vec::zero() : held[s.slot + g][r];
+  }
+  segment_products<Vec, kSize>(w, s.block, s.k0, s.k1, xs, s.ahead, acc);
+  for (int g = 0; g < kSize; ++g) {
+    if (s.k1 < s.chunks) {
+      for (int r = 0; r < kBlockRows; ++r) held[s.slot + g][r] = acc[g][r];
+    } else {
+      store_block(acc[g], bias, s.row0, s.rows, ys[g]);
+    }
+  }
+}
+
+// Vectors [v0, v1) (at most kHeldVectors) against one row block, segment by segment.
+template <class Vec, int kGroup>
+__attribute__((always_inline)) inline void batch_block(const PackedMatrix& w, int block, const float* const* xs,
+                                                       int v0, int v1, const float* bias,
+                                                       float* const* ys) noexcept {
+  const int chunks = w.chunks();
+  const int step = segment_chunks(chunks);
+  const float* next_block = w.data() + static_cast<std::size_t>(block + 1) * chunks * kBlockRows * kLanes;
+  Vec held[kHeldVectors][kBlockRows];
+  for (int k0 = 0; k0 < chunks; k0 += step) {
+    SegmentPass s{block, k0, std::min(chunks, k0 + step), chunks, block * kBlockRows,
+                  std::min(kBlockRows, w.rows() - block * kBlockRows), 0, nullptr};
+    int v = v0;
+    for (; v + kGroup <= v1; v += kGroup) {
+      s.slot = v - v0;
+      s.ahead = next_block + (static_cast<std::size_t>(s.slot / kGroup) * chunks + k0) * kLanes;
+      segment_pass<Vec, kGroup>(w, s, xs + v, bias, ys + v, held);
+    }
+    for (; v < v1; ++v) {
+      s.slot = v - v0;
+      s.ahead = next_block + (static_cast<std::size_t>(s.slot / kGroup) * chunks + k0) * kLanes;
+      segment_pass<Vec, 1>(w, s, xs + v, bias, ys + v, held);
+    }
+  }
+}
+
 template <class Vec, int kGroup, class Matrix>
 __attribute__((always_inline)) inline void matvec_batch_body(const Matrix& w, const float* const* xs, int count,
                                                              const float* bias, float* const* ys) noexcept {
-  for (int block = 0; block < w.row_blocks(); ++block) {
-    const int row0 = block * kBlockRows;
-    const int n = std::min(kBlockRows, w.rows() - row0);
-    int v = 0;
-    for (; v + kGroup <= count; v += kGroup) {
-      Vec acc[kGroup][kBlockRows];
-      block_products<Vec, kGroup>(w, block, xs + v, acc);
-      for (int g = 0; g < kGroup; ++g) store_block(acc[g], bias, row0, n, ys[v + g]);
-    }
-    for (; v < count; ++v) {
-      Vec acc[1][kBlockRows];
-      block_products<Vec, 1>(w, block, xs + v, acc);
-      store_block(acc[0], bias, row0, n, ys[v]);
-    }
+  for (int v0 = 0; v0 < count; v0 += kHeldVectors) {
+    const int v1 = std::min(count, v0 + kHeldVectors);
+    for (int block = 0; block < w.row_blocks(); ++block) batch_block<Vec, kGroup>(w, block, xs, v0, v1, bias, ys);
   }
 }
 

@@ -150,6 +150,42 @@ TEST(MatvecBatch, EachVectorGetsTheBitsOfASingleProduct) {
   }
 }
 
+// Wide rows (125 chunks: the batch kernels walk them in three column segments, each vector's
+// accumulators held between segments) and counts past the 16 vectors one window holds, odd ones
+// leaving a vector without a partner: every vector must still get its single product's bits.
+TEST(MatvecBatch, WideRowsInSegmentsAndManyVectorsKeepTheBitsOfASingleProduct) {
+  std::mt19937 rng(11);
+  const int rows = 21, cols = 1995;
+  const auto w = random_vector(rows * cols, rng);
+  const auto bias = random_vector(rows, rng);
+  PackedMatrix m(rows, round_up(cols, kLanes));
+  m.set_columns(w.data(), cols, 0);
+  ASSERT_EQ(m.chunks(), 125);
+  for (int count : {2, 7, 16, 17, 35}) {
+    std::vector<std::vector<float>> x(count), y(count), single(count);
+    std::vector<const float*> xs;
+    for (int v = 0; v < count; ++v) {
+      x[v] = random_vector(m.padded_cols(), rng);
+      std::fill(x[v].begin() + cols, x[v].end(), 0.0f);
+      single[v].resize(rows);
+      matvec(KernelPath::kPortable, m, x[v].data(), bias.data(), single[v].data());
+      xs.push_back(x[v].data());
+    }
+    for (KernelPath path : supported_paths()) {
+      std::vector<float*> ys;
+      for (int v = 0; v < count; ++v) {
+        y[v].assign(rows, -1.0f);
+        ys.push_back(y[v].data());
+      }
+      matvec_batch(path, m, xs.data(), count, bias.data(), ys.data());
+      for (int v = 0; v < count; ++v) {
+        EXPECT_EQ(std::memcmp(y[v].data(), single[v].data(), rows * sizeof(float)), 0)
+            << to_string(path) << " count " << count << " vector " << v;
+      }
+    }
+  }
+}
+
 TEST(KernelPath, NamesRoundTrip) {
   for (auto p : all_kernel_paths()) {
     EXPECT_EQ(parse_kernel_path(to_string(p)), p);
