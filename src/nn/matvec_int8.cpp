@@ -146,6 +146,31 @@ struct AvxVnniDots {
   }
 };
 
+// The 8 rows' lane sums of acc by one shuffle tree (integer sums: any order gives the same
+// result), less the rows' offsets, into out[0, 8).
+__attribute__((target("avx512f,avx512bw,avx512vnni"), always_inline)) inline void store_row_sums(
+    const __m512i (&acc)[kBlockRows], const std::int32_t* offsets, std::int32_t* out) noexcept {
+  __m512i t[4];
+  for (int i = 0; i < 4; ++i) {
+    const __m512i lo = _mm512_shuffle_i64x2(acc[2 * i], acc[2 * i + 1], 0x44);  // [a.256lo | b.256lo]
+    const __m512i hi = _mm512_shuffle_i64x2(acc[2 * i], acc[2 * i + 1], 0xee);  // [a.256hi | b.256hi]
+    t[i] = _mm512_add_epi32(lo, hi);  // lanes 0-7: row 2i, 8-15: row 2i + 1
+  }
+  __m512i u[2];
+  for (int i = 0; i < 2; ++i) {
+    const __m512i lo = _mm512_shuffle_i64x2(t[2 * i], t[2 * i + 1], 0x88);
+    const __m512i hi = _mm512_shuffle_i64x2(t[2 * i], t[2 * i + 1], 0xdd);
+    u[i] = _mm512_add_epi32(lo, hi);  // 128-bit lane j: 4 partial sums of row 4i + j
+  }
+  __m512i v = _mm512_add_epi32(_mm512_unpacklo_epi32(u[0], u[1]), _mm512_unpackhi_epi32(u[0], u[1]));
+  v = _mm512_add_epi32(_mm512_unpacklo_epi64(v, v), _mm512_unpackhi_epi64(v, v));
+  // 128-bit lane j: [row j, row 4 + j, row j, row 4 + j]; rows 0-7 gathered into the low 256 bits.
+  const __m512i order = _mm512_setr_epi32(0, 4, 8, 12, 1, 5, 9, 13, 0, 0, 0, 0, 0, 0, 0, 0);
+  const __m256i sums = _mm512_castsi512_si256(_mm512_permutexvar_epi32(order, v));
+  const __m256i corrected = _mm256_sub_epi32(sums, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(offsets)));
+  _mm256_storeu_si256(reinterpret_cast<__m256i*>(out), corrected);
+}
+
 struct Avx512VnniDots {
   // One accumulator per row: 8 independent vpdpbusd chains hide its latency (a chunk of 512 bytes
   // needs 8 of them; memory delivers it in many more cycles). Two per row (even/odd chunks) made
@@ -162,26 +187,31 @@ struct Avx512VnniDots {
       for (int r = 0; r < kBlockRows; ++r) acc[r] = _mm512_dpbusd_epi32(acc[r], xk, _mm512_load_si512(p + r * kInt8Lanes));
       p += kChunkBytes;
     }
-    // The 8 rows' lane sums by one shuffle tree (integer sums: any order gives the same result).
-    __m512i t[4];
-    for (int i = 0; i < 4; ++i) {
-      const __m512i lo = _mm512_shuffle_i64x2(acc[2 * i], acc[2 * i + 1], 0x44);  // [a.256lo | b.256lo]
-      const __m512i hi = _mm512_shuffle_i64x2(acc[2 * i], acc[2 * i + 1], 0xee);  // [a.256hi | b.256hi]
-      t[i] = _mm512_add_epi32(lo, hi);  // lanes 0-7: row 2i, 8-15: row 2i + 1
+    store_row_sums(acc, offsets, out);
+  }
+  // The same for two input vectors at once (batches): each weight line is loaded once, into a
+  // register, for both (16 accumulators); the same integers as two dots() calls.
+  __attribute__((target("avx512f,avx512bw,avx512vnni"))) static void dots2(
+      const std::int8_t* p, int chunks, const std::int8_t* xq0, const std::int8_t* xq1, const std::int32_t* offsets,
+      bool prefetch, const std::int8_t* ahead, std::int32_t* out0, std::int32_t* out1) noexcept {
+    const __m512i flip = _mm512_set1_epi8(static_cast<char>(0x80));
+    __m512i acc0[kBlockRows], acc1[kBlockRows];
+    for (int r = 0; r < kBlockRows; ++r) acc0[r] = acc1[r] = _mm512_setzero_si512();
+    for (int k = 0; k < chunks; ++k) {
+      const __m512i x0 = _mm512_xor_si512(_mm512_loadu_si512(xq0 + k * kInt8Lanes), flip);
+      const __m512i x1 = _mm512_xor_si512(_mm512_loadu_si512(xq1 + k * kInt8Lanes), flip);
+      if (prefetch) prefetch_chunk(p);
+      __builtin_prefetch(ahead + k * 64, 0, 2);  // never faults: past the last block is harmless
+      for (int r = 0; r < kBlockRows; ++r) {
+        __m512i wr = _mm512_load_si512(p + r * kInt8Lanes);
+        asm("" : "+v"(wr));
+        acc0[r] = _mm512_dpbusd_epi32(acc0[r], x0, wr);
+        acc1[r] = _mm512_dpbusd_epi32(acc1[r], x1, wr);
+      }
+      p += kChunkBytes;
     }
-    __m512i u[2];
-    for (int i = 0; i < 2; ++i) {
-      const __m512i lo = _mm512_shuffle_i64x2(t[2 * i], t[2 * i + 1], 0x88);
-      const __m512i hi = _mm512_shuffle_i64x2(t[2 * i], t[2 * i + 1], 0xdd);
-      u[i] = _mm512_add_epi32(lo, hi);  // 128-bit lane j: 4 partial sums of row 4i + j
-    }
-    __m512i v = _mm512_add_epi32(_mm512_unpacklo_epi32(u[0], u[1]), _mm512_unpackhi_epi32(u[0], u[1]));
-    v = _mm512_add_epi32(_mm512_unpacklo_epi64(v, v), _mm512_unpackhi_epi64(v, v));
-    // 128-bit lane j: [row j, row 4 + j, row j, row 4 + j]; rows 0-7 gathered into the low 256 bits.
-    const __m512i order = _mm512_setr_epi32(0, 4, 8, 12, 1, 5, 9, 13, 0, 0, 0, 0, 0, 0, 0, 0);
-    const __m256i sums = _mm512_castsi512_si256(_mm512_permutexvar_epi32(order, v));
-    const __m256i corrected = _mm256_sub_epi32(sums, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(offsets)));
-    _mm256_storeu_si256(reinterpret_cast<__m256i*>(out), corrected);
+    store_row_sums(acc0, offsets, out0);
+    store_row_sums(acc1, offsets, out1);
   }
 };
 
@@ -203,7 +233,20 @@ __attribute__((always_inline)) inline void int8_body(const PackedInt8Matrix& w, 
   for (int block = 0; block < w.row_blocks(); ++block) {
     const int row0 = block * kBlockRows;
     const std::int8_t* block_data = w.data() + block * block_bytes;
-    for (int v = 0; v < count; ++v) {
+    int v = 0;
+    if constexpr (requires { &Kernel::dots2; }) {  // pairs of vectors share each weight load
+      for (; v + 2 <= count; v += 2) {
+        for (int g = 0; g < w.group_count(); ++g) {
+          const Int8Group& group = w.group(g);
+          Kernel::dots2(block_data + static_cast<std::size_t>(group.q_column / kInt8Lanes) * kChunkBytes,
+                        group.chunks(), xqs[v] + group.q_column, xqs[v + 1] + group.q_column,
+                        w.offset_sums(g) + row0, v == 0,
+                        block_data + block_bytes + (static_cast<std::size_t>(v / 2) * w.chunks() + group.q_column / kInt8Lanes) * 64,
+                        dots_of(v, g) + row0, dots_of(v + 1, g) + row0);
+        }
+      }
+    }
+    for (; v < count; ++v) {
       for (int g = 0; g < w.group_count(); ++g) {
         const Int8Group& group = w.group(g);
         Kernel::dots(block_data + static_cast<std::size_t>(group.q_column / kInt8Lanes) * kChunkBytes, group.chunks(),
