@@ -1,9 +1,9 @@
 // BM_BatchedRun/paper/<precision>/threads:<N>: offline throughput of the batched runner
 // (fusion::run_sequences) at the paper's widths (random weights, bench/paper_weights.h; built-in
-// body): 16 sequences in lockstep per thread, each weight pass serving all of them. Reports
+// body): nn::kMaxStepBatch (32) sequences in lockstep per thread, each weight pass serving all of them. Reports
 // `frames_per_s` (wall) and `x_single` = that rate over the fp32 single-stream rate (one
 // Estimator::step after another on one thread), measured in the same run by BM_SingleStream.
-// BM_BatchPhases splits one lockstep step of 16 streams into its network calls and the per-stream
+// BM_BatchPhases splits one lockstep step of 32 streams into its network calls and the per-stream
 // work between them (pose, FK of step 17, root), to show where the time goes.
 #include <benchmark/benchmark.h>
 
@@ -19,6 +19,7 @@
 #include <memory>
 #include <random>
 #include <span>
+#include <string>
 #include <vector>
 
 #include "robustcap/body/body_model.h"
@@ -145,7 +146,7 @@ void BM_BatchedRun(benchmark::State& state, nn::Precision precision) {
   state.counters["streams"] = static_cast<double>(all.size());
 }
 
-// One lockstep step of 16 streams, timed by part: the whole step, and the network calls alone
+// One lockstep step of nn::kMaxStepBatch streams, timed by part: the whole step, and the network calls alone
 // (the same nn::step_batch calls on the same sizes); the rest is the per-stream work.
 void BM_BatchPhases(benchmark::State& state) {
   Shared& s = shared();
@@ -172,7 +173,7 @@ void BM_BatchPhases(benchmark::State& state) {
     }
   }
   fusion::EstimatorBatch batch(count, /*defer_vision_updater=*/true);  // as the batched runner
-  // Networks alone: each of the six stepped once for all 16 streams.
+  // Networks alone: each of the six stepped once for all the streams.
   std::vector<std::vector<nn::RecurrentState>> states(fusion::kNumNets);
   std::vector<std::vector<float>> in(fusion::kNumNets), out(fusion::kNumNets);
   std::vector<std::vector<nn::RecurrentState*>> ptrs(fusion::kNumNets);
@@ -216,7 +217,7 @@ BENCHMARK_CAPTURE(BM_BatchedRun, bf16, nn::Precision::kBf16)
     ->Name("BM_BatchedRun/paper/bf16")->ArgName("threads")->Arg(1)->Arg(2)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_BatchedRun, int8, nn::Precision::kInt8)
     ->Name("BM_BatchedRun/paper/int8")->ArgName("threads")->Arg(1)->Arg(2)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK(BM_BatchPhases)->Name("BM_BatchPhases/paper/fp32/16_streams")->ArgName("all_high_or_low")->Arg(0)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
+BENCHMARK(BM_BatchPhases)->Name("BM_BatchPhases/paper/fp32/" + std::to_string(nn::kMaxStepBatch) + "_streams")->ArgName("all_high_or_low")->Arg(0)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond)->UseRealTime();
 
 }  // namespace
 

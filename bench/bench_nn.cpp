@@ -267,7 +267,7 @@ BENCHMARK_CAPTURE(BM_LstmStep, best, robustcap::nn::best_kernel_path())
     ->Arg(64)->Arg(512)->Arg(1024)->Arg(1280)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_Matvec)->ArgsProduct({{0, 1, 2}, {60, 240}, {1024, 4096}})->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_LstmStep, portable, KernelPath::kPortable)->Arg(1280)->Unit(benchmark::kMicrosecond);
-BENCHMARK(BM_LstmStepBatch)->Args({1280, 1})->Args({1280, 4})->Args({1280, 16})->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_LstmStepBatch)->Args({1280, 1})->Args({1280, 4})->Args({1280, 16})->Args({1280, 32})->Unit(benchmark::kMicrosecond);
 BENCHMARK_CAPTURE(BM_PaperNetsWeightsReadSum, fp32, Precision::kFp32)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_PaperNetsWeightsReadSum, bf16, Precision::kBf16)->Unit(benchmark::kMillisecond);
 BENCHMARK_CAPTURE(BM_PaperNetsWeightsReadSum, int8, Precision::kInt8)->Unit(benchmark::kMillisecond);

@@ -302,7 +302,8 @@ __attribute__((always_inline)) inline void block_products(const PackedMatrix& w,
 // twice, once per use, which cost ~10% of the bf16 step.
 template <int kGroup>
 __attribute__((target("avx512f"), always_inline)) inline void bf16_products_avx512(
-    const PackedBf16Matrix& w, int block, const float* const* xs, Zmm16 (&acc)[kGroup][kBlockRows]) noexcept {
+    const PackedBf16Matrix& w, int block, const float* const* xs, Zmm16 (&acc)[kGroup][kBlockRows],
+    const std::uint32_t* ahead = nullptr) noexcept {
   const __m512i high_mask = _mm512_set1_epi32(static_cast<int>(0xffff0000u));
   const int chunks = w.chunks();
   const std::uint32_t* p = w.data() + static_cast<std::size_t>(block) * w.chunk_pairs() * kBlockRows * kLanes;
@@ -318,6 +319,10 @@ __attribute__((target("avx512f"), always_inline)) inline void bf16_products_avx5
       x1[g] = _mm512_loadu_ps(xs[g] + (k + 1) * kLanes);
     }
     prefetch_chunk(p);
+    if (ahead != nullptr) {  // batches: a line of the next block (matvec_batch_body)
+      __builtin_prefetch(ahead, 0, 2);
+      ahead += kLanes;
+    }
     for (int r = 0; r < kBlockRows; ++r) {
       __m512i words = _mm512_loadu_si512(p + r * kLanes);
       asm("" : "+v"(words));
@@ -344,7 +349,8 @@ __attribute__((target("avx512f"), always_inline)) inline void bf16_products_avx5
 
 template <int kGroup>
 __attribute__((target("avx2,fma"), always_inline)) inline void bf16_products_avx2(
-    const PackedBf16Matrix& w, int block, const float* const* xs, Ymm16 (&acc)[kGroup][kBlockRows]) noexcept {
+    const PackedBf16Matrix& w, int block, const float* const* xs, Ymm16 (&acc)[kGroup][kBlockRows],
+    const std::uint32_t* ahead = nullptr) noexcept {
   const __m256i high_mask = _mm256_set1_epi32(static_cast<int>(0xffff0000u));
   const int chunks = w.chunks();
   const std::uint32_t* p = w.data() + static_cast<std::size_t>(block) * w.chunk_pairs() * kBlockRows * kLanes;
@@ -362,6 +368,10 @@ __attribute__((target("avx2,fma"), always_inline)) inline void bf16_products_avx
       }
     }
     prefetch_chunk(p);
+    if (ahead != nullptr) {  // batches: a line of the next block (matvec_batch_body)
+      __builtin_prefetch(ahead, 0, 2);
+      ahead += kLanes;
+    }
     for (int r = 0; r < kBlockRows; ++r) {
       for (int h = 0; h < 2; ++h) {
         __m256i words = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(p + r * kLanes + 8 * h));
@@ -419,8 +429,10 @@ __attribute__((always_inline)) inline void matvec_vector_body(const Matrix& w, c
 //   group's accumulators wait in `held` between segments. Each accumulator still adds the same
 //   products in column order, so the bits are those of matvec().
 // - The next block ahead. Each chunk step of group pass g also prefetches line g * chunks + k of
-//   the next block into L2, so with kMaxStepBatch vectors (8 passes of 2) the whole next block is
-//   on its way while this one is computed (without it, each block's first pass waits on memory).
+//   the next block into L2, so with a full window of kHeldVectors (8 passes of 2) the whole next
+//   block is on its way while this one is computed (without it, each block's first pass waits on
+//   memory). More vectors than a window go through the same block in further windows before the
+//   next block, so a block is read from memory once for all of them.
 // Measured on the development machine (Zen 5, 1 thread, 16 vectors, matrices of 67-105 MB, bits
 // unchanged): 42-53 GMAC/s before, 54-67 after (2048-5120 rows, 1024-2560 columns).
 inline constexpr int kSegmentChunks = 48;
@@ -518,9 +530,11 @@ __attribute__((always_inline)) inline void batch_block(const PackedMatrix& w, in
 template <class Vec, int kGroup, class Matrix>
 __attribute__((always_inline)) inline void matvec_batch_body(const Matrix& w, const float* const* xs, int count,
                                                              const float* bias, float* const* ys) noexcept {
-  for (int v0 = 0; v0 < count; v0 += kHeldVectors) {
-    const int v1 = std::min(count, v0 + kHeldVectors);
-    for (int block = 0; block < w.row_blocks(); ++block) batch_block<Vec, kGroup>(w, block, xs, v0, v1, bias, ys);
+  // Windows of kHeldVectors inside the block loop: each block is read from memory once for all.
+  for (int block = 0; block < w.row_blocks(); ++block) {
+    for (int v0 = 0; v0 < count; v0 += kHeldVectors) {
+      batch_block<Vec, kGroup>(w, block, xs, v0, std::min(count, v0 + kHeldVectors), bias, ys);
+    }
   }
 }
 
@@ -565,9 +579,12 @@ ROBUSTCAP_DEFINE_X86_KERNELS(PackedMatrix)
       const int row0 = block * kBlockRows;                                                                        \
       const int n = std::min(kBlockRows, w.rows() - row0);                                                        \
       int v = 0;                                                                                                  \
+      const std::uint32_t* next_block = w.data() + static_cast<std::size_t>(block + 1) * w.chunk_pairs() *       \
+                                                   kBlockRows * kLanes;                                           \
       for (; v + (kGroup) <= count; v += (kGroup)) {                                                              \
         Vec acc[kGroup][kBlockRows];                                                                              \
-        bf16_products_##SUFFIX<kGroup>(w, block, xs + v, acc);                                                    \
+        bf16_products_##SUFFIX<kGroup>(w, block, xs + v, acc,                                                     \
+                                       next_block + static_cast<std::size_t>(v / (kGroup)) * w.chunk_pairs() * kLanes); \
         for (int g = 0; g < (kGroup); ++g) store_block(acc[g], bias, row0, n, ys[v + g]);                         \
       }                                                                                                           \
       for (; v < count; ++v) {                                                                                    \

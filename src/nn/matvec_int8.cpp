@@ -53,7 +53,7 @@ constexpr std::uintptr_t kChunkBytes = kBlockRows * kInt8Lanes;  // 512 B: one c
 constexpr int kPrefetchBytes = ROBUSTCAP_NN_INT8_PREFETCH_BYTES;
 constexpr std::uintptr_t kPrefetchStride = ROBUSTCAP_NN_INT8_PREFETCH_STRIDE;
 static_assert(kPageBytes % kChunkBytes == 0);
-constexpr int kMaxStepBatchInt8 = 16;  // vectors per pass of matvec_batch (their scales on the stack)
+constexpr int kMaxStepBatchInt8 = 32;  // vectors per pass of matvec_batch (their scales on the stack)
 
 // One software prefetch per 4 KB page of weights (the reasoning of matvec.cpp).
 __attribute__((always_inline)) inline void prefetch_chunk(const std::int8_t* p) noexcept {

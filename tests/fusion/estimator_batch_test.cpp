@@ -286,7 +286,9 @@ TEST_F(EstimatorBatchTest, LockstepStreamsGetTheBitsOfEachAlone) {
   }
   // More streams than one nn::step_batch pass takes (kMaxStepBatch): the nets run in passes.
   std::vector<SensorRecording> many = recs;
-  for (const SensorRecording& r : recs) many.push_back(r);
+  while (many.size() <= static_cast<std::size_t>(nn::kMaxStepBatch)) {
+    for (const SensorRecording& r : recs) many.push_back(r);
+  }
   ASSERT_GT(many.size(), static_cast<std::size_t>(nn::kMaxStepBatch));
   run_lockstep_against_alone(weights, body, many, EstimatorOptions{}, static_cast<int>(many.size()), true,
                              "deferred updater, " + std::to_string(many.size()) + " streams");

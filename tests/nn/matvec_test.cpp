@@ -117,51 +117,20 @@ TEST(Matvec, ColumnGroupsComputeFusedProduct) {
   }
 }
 
-TEST(MatvecBatch, EachVectorGetsTheBitsOfASingleProduct) {
-  std::mt19937 rng(9);
-  const int rows = 45, cols = 90;
+PackedMatrix random_packed_matrix(int rows, int cols, std::mt19937& rng) {
   const auto w = random_vector(rows * cols, rng);
-  const auto bias = random_vector(rows, rng);
   PackedMatrix m(rows, round_up(cols, kLanes));
   m.set_columns(w.data(), cols, 0);
-  for (int count : {1, 2, 3, 5}) {
-    std::vector<std::vector<float>> x(count), y(count), single(count);
-    std::vector<const float*> xs;
-    std::vector<float*> ys;
-    for (int v = 0; v < count; ++v) {
-      x[v] = random_vector(m.padded_cols(), rng);
-      std::fill(x[v].begin() + cols, x[v].end(), 0.0f);
-      single[v].resize(rows);
-      matvec(KernelPath::kPortable, m, x[v].data(), bias.data(), single[v].data());
-      xs.push_back(x[v].data());
-    }
-    for (KernelPath path : supported_paths()) {
-      ys.clear();
-      for (int v = 0; v < count; ++v) {
-        y[v].assign(rows, -1.0f);
-        ys.push_back(y[v].data());
-      }
-      matvec_batch(path, m, xs.data(), count, bias.data(), ys.data());
-      for (int v = 0; v < count; ++v) {
-        EXPECT_EQ(std::memcmp(y[v].data(), single[v].data(), rows * sizeof(float)), 0)
-            << to_string(path) << " count " << count << " vector " << v;
-      }
-    }
-  }
+  return m;
 }
 
-// Wide rows (125 chunks: the batch kernels walk them in three column segments, each vector's
-// accumulators held between segments) and counts past the 16 vectors one window holds, odd ones
-// leaving a vector without a partner: every vector must still get its single product's bits.
-TEST(MatvecBatch, WideRowsInSegmentsAndManyVectorsKeepTheBitsOfASingleProduct) {
-  std::mt19937 rng(11);
-  const int rows = 21, cols = 1995;
-  const auto w = random_vector(rows * cols, rng);
-  const auto bias = random_vector(rows, rng);
-  PackedMatrix m(rows, round_up(cols, kLanes));
-  m.set_columns(w.data(), cols, 0);
-  ASSERT_EQ(m.chunks(), 125);
-  for (int count : {2, 7, 16, 17, 35}) {
+// For each count, `count` random inputs through matvec_batch on every supported path must give
+// each vector the bits of its single portable product (Matrix: PackedMatrix or PackedBf16Matrix).
+template <class Matrix>
+void expect_batches_match_single_products(const Matrix& m, int cols, const std::vector<float>& bias,
+                                          std::initializer_list<int> counts, std::mt19937& rng) {
+  const int rows = m.rows();
+  for (int count : counts) {
     std::vector<std::vector<float>> x(count), y(count), single(count);
     std::vector<const float*> xs;
     for (int v = 0; v < count; ++v) {
@@ -184,6 +153,28 @@ TEST(MatvecBatch, WideRowsInSegmentsAndManyVectorsKeepTheBitsOfASingleProduct) {
       }
     }
   }
+}
+
+TEST(MatvecBatch, EachVectorGetsTheBitsOfASingleProduct) {
+  std::mt19937 rng(9);
+  const int rows = 45, cols = 90;
+  const PackedMatrix m = random_packed_matrix(rows, cols, rng);
+  const auto bias = random_vector(rows, rng);
+  expect_batches_match_single_products(m, cols, bias, {1, 2, 3, 5}, rng);
+}
+
+// Wide rows (125 chunks: the fp32 batch kernels walk them in three column segments, each vector's
+// accumulators held between segments) and counts past the 16 vectors one window holds, odd ones
+// leaving a vector without a partner: every vector must still get its single product's bits, in
+// fp32 and in bf16 (whose batches prefetch the next block as they go).
+TEST(MatvecBatch, WideRowsInSegmentsAndManyVectorsKeepTheBitsOfASingleProduct) {
+  std::mt19937 rng(11);
+  const int rows = 21, cols = 1995;
+  const PackedMatrix m = random_packed_matrix(rows, cols, rng);
+  const auto bias = random_vector(rows, rng);
+  ASSERT_EQ(m.chunks(), 125);
+  expect_batches_match_single_products(m, cols, bias, {2, 7, 16, 17, 35}, rng);
+  expect_batches_match_single_products(PackedBf16Matrix(m), cols, bias, {2, 7, 16, 17}, rng);
 }
 
 TEST(KernelPath, NamesRoundTrip) {

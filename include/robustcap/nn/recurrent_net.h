@@ -108,7 +108,7 @@ void step(const RecurrentNet& net, RecurrentState& state, std::span<const float>
 // from memory once for up to kMaxStepBatch streams (larger B runs in passes of that many). Gives
 // the same bits as B calls of step(). in is [B, input_size] and out [B, output_size], row-major.
 // Preconditions (checked, abort): sizes as stated, every state made for this net, no state twice.
-inline constexpr int kMaxStepBatch = 16;
+inline constexpr int kMaxStepBatch = 32;
 void step_batch(const RecurrentNet& net, std::span<RecurrentState* const> states, std::span<const float> in,
                 std::span<float> out);
 // Spec §3.2 feedback: z = init_net(joints) (69 values); h[l] = z[l*H : (l+1)*H],
