@@ -309,12 +309,29 @@ void quantise_groups(const PackedInt8Matrix& w, const float* x, std::int8_t* xq,
 
 }  // namespace
 
-// Cloned per instruction set (ifunc): every op is exact (max, a multiply, the round trick, a
-// conversion), so each clone gives the same bytes, and the 30 quantisations of a paper-width step
-// run 8-16 wide (six nets' int8 step, BM_PaperNetsStep: 1.34-1.41 -> 1.29-1.31 ms, alternating runs).
+// Cloned per instruction set (ifunc) and written with 16-lane vectors (GCC vectorised neither loop
+// of the scalar form: not the max reduction, which it will not reorder without -ffast-math, nor the
+// conversions, so all 30 quantisations of a paper-width step ran one float at a time). Every op is
+// exact or one IEEE rounding taken lane by lane (|x| by clearing the sign bit, max, one multiply,
+// the clamps, the round trick, conversions of integral values), and max is order-independent on
+// the non-negative |x|, so every clone and the scalar tail give the bytes of the one-float loop.
 __attribute__((target_clones("avx512f", "avx2", "default"))) float quantise_symmetric(const float* x, int n, std::int8_t* q, int padded_n) noexcept {
+  typedef float F16 __attribute__((vector_size(64)));
+  typedef std::int32_t I16 __attribute__((vector_size(64)));
+  typedef std::int8_t B16 __attribute__((vector_size(16)));
+  const int vector_end = n / 16 * 16;
+  F16 lane_max = {};
+  for (int i = 0; i < vector_end; i += 16) {
+    I16 bits;
+    std::memcpy(&bits, x + i, sizeof(bits));
+    bits &= 0x7fffffff;
+    F16 a;
+    std::memcpy(&a, &bits, sizeof(a));
+    lane_max = a > lane_max ? a : lane_max;
+  }
   float max_abs = 0.0f;
-  for (int i = 0; i < n; ++i) {
+  for (int j = 0; j < 16; ++j) max_abs = lane_max[j] > max_abs ? lane_max[j] : max_abs;
+  for (int i = vector_end; i < n; ++i) {
     const float a = std::fabs(x[i]);
     max_abs = a > max_abs ? a : max_abs;
   }
@@ -326,7 +343,18 @@ __attribute__((target_clones("avx512f", "avx2", "default"))) float quantise_symm
   }
   const float inverse_scale = 127.0f / max_abs;
   constexpr float kRound = 12582912.0f;  // 1.5 * 2^23: adding it rounds to an integer, half to even
-  for (int i = 0; i < n; ++i) {
+  const F16 scale_v = F16{} + inverse_scale, high = F16{} + 127.0f, low = F16{} - 127.0f, round_v = F16{} + kRound;
+  for (int i = 0; i < vector_end; i += 16) {
+    F16 v;
+    std::memcpy(&v, x + i, sizeof(v));
+    v = v * scale_v;
+    v = v > high ? high : v;
+    v = v < low ? low : v;
+    v = (v + round_v) - round_v;
+    const B16 b = __builtin_convertvector(__builtin_convertvector(v, I16), B16);
+    std::memcpy(q + i, &b, sizeof(b));
+  }
+  for (int i = vector_end; i < n; ++i) {
     float v = x[i] * inverse_scale;
     v = v > 127.0f ? 127.0f : v;
     v = v < -127.0f ? -127.0f : v;

@@ -336,6 +336,18 @@ TEST(Int8, QuantiseSymmetricRoundsHalfToEvenAndHandlesZero) {
   EXPECT_EQ(q[4], -127);
   EXPECT_EQ(q[5], 3);
   EXPECT_TRUE(std::all_of(q.begin() + 6, q.end(), [](std::int8_t v) { return v == 0; }));
+
+  // 40 values: two 16-lane blocks and a tail of 8, with the largest |x| (a negative, -0 and the
+  // ties) in the vector blocks: the same rounding lane by lane as one value at a time.
+  std::vector<float> wide(40);
+  for (int i = 0; i < 40; ++i) wide[i] = 0.25f * static_cast<float>(i % 9) - 1.0f;
+  wide[3] = 0.5f, wide[7] = 1.5f, wide[12] = -2.5f, wide[17] = -0.0f, wide[21] = -127.0f, wide[30] = 3.5f;
+  std::vector<std::int8_t> wq(64, 7);
+  EXPECT_EQ(detail::quantise_symmetric(wide.data(), 40, wq.data(), 64), 1.0f);
+  for (int i = 0; i < 40; ++i) {
+    EXPECT_EQ(wq[i], static_cast<std::int8_t>(std::nearbyint(wide[i]))) << "value " << i;
+  }
+  EXPECT_TRUE(std::all_of(wq.begin() + 40, wq.end(), [](std::int8_t v) { return v == 0; }));
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -485,7 +497,9 @@ TEST_P(NetPrecision, OutputsStayCloseToFp32) {
   const double relative = std::sqrt(err2 / ref2);
   const double bound = GetParam() == Precision::kBf16 ? 0.01 : GetParam() == Precision::kInt8 ? 0.04 : 0.0;
   EXPECT_LE(relative, bound);
-  if (GetParam() != Precision::kFp32) EXPECT_GT(relative, 0.0);  // it did convert
+  if (GetParam() != Precision::kFp32) {
+    EXPECT_GT(relative, 0.0);  // it did convert
+  }
   RecordProperty("relative_error", std::to_string(relative));
   std::printf("%s: relative output error against fp32 %.3g\n", to_string(GetParam()).data(), relative);
 }
