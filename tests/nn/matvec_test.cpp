@@ -7,6 +7,7 @@
 #include <random>
 #include <vector>
 
+#include "nn/kernel_test_inputs.h"
 #include "nn/matvec.h"
 #include "nn/packed_matrix.h"
 #include "robustcap/base/error.h"
@@ -15,20 +16,8 @@
 namespace robustcap::nn::detail {
 namespace {
 
-std::vector<KernelPath> supported_paths() {
-  std::vector<KernelPath> paths;
-  for (auto p : all_kernel_paths()) {
-    if (kernel_path_supported(p)) paths.push_back(p);
-  }
-  return paths;
-}
-
-std::vector<float> random_vector(std::size_t n, std::mt19937& rng, float bound = 1.0f) {
-  std::uniform_real_distribution<float> dist(-bound, bound);
-  std::vector<float> v(n);
-  for (auto& x : v) x = dist(rng);
-  return v;
-}
+using test::supported_paths;
+using test::random_vector;
 
 TEST(PackedMatrix, SetColumnsRoundTripsAndPadsWithZeros) {
   std::mt19937 rng(1);

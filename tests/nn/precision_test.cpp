@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "nn/kernel_test_inputs.h"
 #include "nn/matvec.h"
 #include "nn/packed_matrix.h"
 #include "nn/quantized_matrix.h"
@@ -33,20 +34,8 @@ using detail::PackedInt8Matrix;
 using detail::PackedMatrix;
 using detail::round_up;
 
-std::vector<KernelPath> supported_paths() {
-  std::vector<KernelPath> paths;
-  for (auto p : all_kernel_paths()) {
-    if (kernel_path_supported(p)) paths.push_back(p);
-  }
-  return paths;
-}
-
-std::vector<float> random_vector(std::size_t n, std::mt19937& rng, float bound = 1.0f) {
-  std::uniform_real_distribution<float> dist(-bound, bound);
-  std::vector<float> v(n);
-  for (auto& x : v) x = dist(rng);
-  return v;
-}
+using test::supported_paths;
+using test::random_vector;
 
 bool same_bits(const std::vector<float>& a, const std::vector<float>& b) {
   return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0;

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "nn/kernel_test_inputs.h"
 #include "robustcap/base/error.h"
 #include "robustcap/io/npy.h"
 #include "robustcap/nn/block_shape.h"
@@ -65,13 +66,7 @@ std::vector<float> run_sequence(const RecurrentNet& net, RecurrentState& state, 
   return outputs;
 }
 
-std::vector<KernelPath> supported_paths() {
-  std::vector<KernelPath> paths;
-  for (auto p : all_kernel_paths()) {
-    if (kernel_path_supported(p)) paths.push_back(p);
-  }
-  return paths;
-}
+using test::supported_paths;
 
 class TorchFixture : public ::testing::TestWithParam<const char*> {};
 
