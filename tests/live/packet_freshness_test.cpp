@@ -14,6 +14,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "live/synthesised_walk.h"
 #include "robustcap/live/packets.h"
 #include "robustcap/live/recording.h"
 #include "robustcap/live/server.h"
@@ -88,18 +89,6 @@ TEST(PacketFreshness, KeypointsExpireOnceAfterTheLimitAndAbsentImusAreHeldThenMi
   EXPECT_THROW(PacketFreshness{bad}, Error);
 }
 
-synth::SensorSequence walk(int frames) {
-  synth::WalkOptions o;
-  o.frames = frames;
-  const motion::Motion m = synth::make_walking_motion(o);
-  std::mt19937_64 rng(5);
-  synth::PosedSequence posed;
-  synth::pose_sequence(model(), m, posed);
-  const synth::Camera cam = synth::random_camera(synth::RandomCameraOptions{}, posed.joints, posed.joints[0], rng);
-  synth::SensorSequence s;
-  synth::synthesize_sensors(model(), m, cam, {}, nullptr, synth::SensorSynthesisOptions{}, rng, s);
-  return s;
-}
 
 std::int64_t steady_ns() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now().time_since_epoch()).count();
@@ -109,7 +98,7 @@ std::int64_t steady_ns() {
 // drops out of the IMU packets half a second later.
 TEST(PacketPathExpiry, StoppedKeypointsGoImuOnlyWithinTheLimitAndReplayAndASilentImuIsReportedMissing) {
   const int frames = 150, camera_frames = 60, imu2_off = 90;
-  const synth::SensorSequence seq = walk(frames);
+  const synth::SensorSequence seq = testing::synthesised_walk(frames, 5);
   const std::filesystem::path file =
       std::filesystem::path(ROBUSTCAP_BINARY_DIR) / ("packet_expiry_" + std::to_string(::getpid()) + ".rec");
   ServerOptions so;

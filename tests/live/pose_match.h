@@ -15,6 +15,7 @@
 #include <span>
 #include <vector>
 
+#include "live/synthesised_walk.h"
 #include "live/synthetic_imu_rig.h"
 #include "robustcap/fusion/sequence_runner.h"
 #include "robustcap/live/calibration.h"
@@ -32,10 +33,6 @@ inline const fusion::MethodWeights& reference_weights() {
       fusion::MethodWeights::load(std::filesystem::path(ROBUSTCAP_TEST_DATA_DIR) / "reference" / "w64" / "weights.pt");
   return w;
 }
-inline const body::BodyModel& default_body_model() {
-  static const body::BodyModel b = body::BodyModel::default_body();
-  return b;
-}
 
 // The recording `robustcap run` reads for a synthesised sequence.
 inline fusion::SensorRecording recording_of(const synth::SensorSequence& s) {
@@ -50,18 +47,7 @@ inline fusion::SensorRecording recording_of(const synth::SensorSequence& s) {
   return r;
 }
 
-inline synth::SensorSequence synthesised_walk(int frames) {
-  synth::WalkOptions w;
-  w.frames = frames;
-  const motion::Motion m = synth::make_walking_motion(w);
-  std::mt19937_64 rng(11);
-  synth::PosedSequence posed;
-  synth::pose_sequence(default_body_model(), m, posed);
-  const synth::Camera cam = synth::random_camera(synth::RandomCameraOptions{}, posed.joints, posed.joints[0], rng);
-  synth::SensorSequence s;
-  synth::synthesize_sensors(default_body_model(), m, cam, {}, nullptr, synth::SensorSynthesisOptions{}, rng, s);
-  return s;
-}
+inline synth::SensorSequence synthesised_walk(int frames) { return synthesised_walk(frames, 11); }
 
 struct PoseErrors {
   double max_angle_deg = 0, mean_angle_deg = 0, max_root_m = 0;

@@ -20,6 +20,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "live/synthesised_walk.h"
 #include "robustcap/live/packets.h"
 #include "robustcap/live/simulated_rig.h"
 #include "robustcap/synth/procedural_motion.h"
@@ -42,18 +43,6 @@ const body::BodyModel& model() {
   return b;
 }
 
-synth::SensorSequence walk(int frames) {
-  synth::WalkOptions o;
-  o.frames = frames;
-  const motion::Motion m = synth::make_walking_motion(o);
-  std::mt19937_64 rng(3);
-  synth::PosedSequence posed;
-  synth::pose_sequence(model(), m, posed);
-  const synth::Camera cam = synth::random_camera(synth::RandomCameraOptions{}, posed.joints, posed.joints[0], rng);
-  synth::SensorSequence s;
-  synth::synthesize_sensors(model(), m, cam, {}, nullptr, synth::SensorSynthesisOptions{}, rng, s);
-  return s;
-}
 
 Packet imu_packet(const synth::SensorSequence& s, int t) {
   Packet p;
@@ -63,7 +52,7 @@ Packet imu_packet(const synth::SensorSequence& s, int t) {
 }
 
 TEST(Packets, EveryEncodingRoundTrips) {
-  const auto s = walk(4);
+  const auto s = testing::synthesised_walk(4, 3);
   Packet p = imu_packet(s, 2), q;
   p.subject = 3;
   p.t_ns = 1234567890123LL;
@@ -114,7 +103,7 @@ TEST(Packets, MalformedAndInvalidAreNamed) {
   EXPECT_THAT(std::string(parse_text("{\"type\":\"imu\",\"R\":[1],\"acc\":[1]}", p).message()), HasSubstr("6 entries"));
   EXPECT_THAT(std::string(parse_text("1,2#3#4#5", p).message()), HasSubstr("UV: expected 99"));
   EXPECT_THAT(std::string(parse_text("1#2", p).message()), HasSubstr("4 '#'-separated fields, got 2"));
-  const auto s = walk(2);
+  const auto s = testing::synthesised_walk(2, 3);
   Packet good = imu_packet(s, 1);
   std::vector<std::uint8_t> buf(1024);
   std::size_t n = encode_imu_binary(good, buf);
@@ -137,7 +126,7 @@ TEST(Packets, MalformedAndInvalidAreNamed) {
 }
 
 TEST(Engine, HoldsKeypointsAndDroppedImusAndKeepsSubjectsApart) {
-  const auto s = walk(6);
+  const auto s = testing::synthesised_walk(6, 3);
   EngineOptions o;
   o.max_subjects = 2;
   LiveEngine engine(weights(), model(), std::nullopt, o);
@@ -171,7 +160,7 @@ class ServerPacketPath : public ::testing::TestWithParam<bool> {};
 TEST_P(ServerPacketPath, AllocatesNothingAfterTheFirstFrames) {
   const bool json = GetParam();
   const int frames = 40, warm_up = 5;
-  const auto seq = walk(frames);
+  const auto seq = testing::synthesised_walk(frames, 3);
   // Every packet encoded up front: the encoders of the JSON form allocate, the server must not.
   std::vector<std::vector<std::uint8_t>> packets;
   std::vector<bool> valid;
@@ -233,7 +222,7 @@ INSTANTIATE_TEST_SUITE_P(Encodings, ServerPacketPath, ::testing::Values(false, t
 
 TEST(Server, FloodOfBadPacketsLosesNoValidFrame) {
   const int frames = 90;
-  const auto seq = walk(frames);
+  const auto seq = testing::synthesised_walk(frames, 3);
   ServerOptions so;
   so.udp_port = 0;
   so.http_port = -1;

@@ -12,6 +12,7 @@
 #include <random>
 #include <unistd.h>
 
+#include "live/synthesised_walk.h"
 #include "robustcap/fusion/estimator.h"
 #include "robustcap/live/server.h"
 #include "robustcap/live/simulated_rig.h"
@@ -23,19 +24,6 @@ namespace {
 
 const std::filesystem::path kWeights = std::filesystem::path(ROBUSTCAP_TEST_DATA_DIR) / "reference" / "w64" / "weights.pt";
 
-synth::SensorSequence walk(int frames, std::uint64_t seed) {
-  const body::BodyModel body = body::BodyModel::default_body();
-  synth::WalkOptions o;
-  o.frames = frames;
-  const motion::Motion m = synth::make_walking_motion(o);
-  std::mt19937_64 rng(seed);
-  synth::PosedSequence posed;
-  synth::pose_sequence(body, m, posed);
-  const synth::Camera cam = synth::random_camera(synth::RandomCameraOptions{}, posed.joints, posed.joints[0], rng);
-  synth::SensorSequence s;
-  synth::synthesize_sensors(body, m, cam, {}, nullptr, synth::SensorSynthesisOptions{}, rng, s);
-  return s;
-}
 
 struct Sender {
   Server& server;
@@ -88,7 +76,7 @@ TEST(Take, ATakeStartedMidSessionReplaysAndRunsAlone) {
   const std::filesystem::path dir =
       std::filesystem::temp_directory_path() / ("robustcap_take_test_" + std::to_string(::getpid()));
   std::filesystem::remove_all(dir);
-  const synth::SensorSequence a = walk(150, 3), b = walk(150, 8);
+  const synth::SensorSequence a = testing::synthesised_walk(150, 3), b = testing::synthesised_walk(150, 8);
 
   ServerOptions so;
   so.udp_port = so.http_port = so.unity_port = -1;
