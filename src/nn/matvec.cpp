@@ -66,6 +66,20 @@ inline void prefetch_chunk(const T* p) noexcept {
 
 
 
+// Prefetches for the block after the current one (the batch kernels) may point past the end of a
+// matrix: harmless, a prefetch never faults, but pointer arithmetic past the end is undefined, so
+// those addresses are integers.
+inline std::uintptr_t address_at(const void* base, std::size_t bytes) noexcept {
+  return reinterpret_cast<std::uintptr_t>(base) + bytes;
+}
+inline void prefetch_address(std::uintptr_t address) noexcept {
+#if defined(__GNUC__)
+  __builtin_prefetch(reinterpret_cast<const void*>(address), 0, 2);
+#else
+  (void)address;
+#endif
+}
+
 // The lane reduction shared by all paths: lanes[j] += lanes[j + w] for w = 8, 4, 2, 1.
 inline float reduce_lanes(float* lanes) noexcept {
   for (int width = kLanes / 2; width >= 1; width /= 2) {
@@ -303,7 +317,7 @@ __attribute__((always_inline)) inline void block_products(const PackedMatrix& w,
 template <int kGroup>
 __attribute__((target("avx512f"), always_inline)) inline void bf16_products_avx512(
     const PackedBf16Matrix& w, int block, const float* const* xs, Zmm16 (&acc)[kGroup][kBlockRows],
-    const std::uint32_t* ahead = nullptr) noexcept {
+    std::uintptr_t ahead = 0) noexcept {
   const __m512i high_mask = _mm512_set1_epi32(static_cast<int>(0xffff0000u));
   const int chunks = w.chunks();
   const std::uint32_t* p = w.data() + static_cast<std::size_t>(block) * w.chunk_pairs() * kBlockRows * kLanes;
@@ -319,9 +333,9 @@ __attribute__((target("avx512f"), always_inline)) inline void bf16_products_avx5
       x1[g] = _mm512_loadu_ps(xs[g] + (k + 1) * kLanes);
     }
     prefetch_chunk(p);
-    if (ahead != nullptr) {  // batches: a line of the next block (matvec_batch_body)
-      __builtin_prefetch(ahead, 0, 2);
-      ahead += kLanes;
+    if (ahead != 0) {  // batches: a line of the next block
+      prefetch_address(ahead);
+      ahead += kLanes * sizeof(std::uint32_t);
     }
     for (int r = 0; r < kBlockRows; ++r) {
       __m512i words = _mm512_loadu_si512(p + r * kLanes);
@@ -350,7 +364,7 @@ __attribute__((target("avx512f"), always_inline)) inline void bf16_products_avx5
 template <int kGroup>
 __attribute__((target("avx2,fma"), always_inline)) inline void bf16_products_avx2(
     const PackedBf16Matrix& w, int block, const float* const* xs, Ymm16 (&acc)[kGroup][kBlockRows],
-    const std::uint32_t* ahead = nullptr) noexcept {
+    std::uintptr_t ahead = 0) noexcept {
   const __m256i high_mask = _mm256_set1_epi32(static_cast<int>(0xffff0000u));
   const int chunks = w.chunks();
   const std::uint32_t* p = w.data() + static_cast<std::size_t>(block) * w.chunk_pairs() * kBlockRows * kLanes;
@@ -368,9 +382,9 @@ __attribute__((target("avx2,fma"), always_inline)) inline void bf16_products_avx
       }
     }
     prefetch_chunk(p);
-    if (ahead != nullptr) {  // batches: a line of the next block (matvec_batch_body)
-      __builtin_prefetch(ahead, 0, 2);
-      ahead += kLanes;
+    if (ahead != 0) {  // batches: a line of the next block
+      prefetch_address(ahead);
+      ahead += kLanes * sizeof(std::uint32_t);
     }
     for (int r = 0; r < kBlockRows; ++r) {
       for (int h = 0; h < 2; ++h) {
@@ -456,17 +470,15 @@ __attribute__((always_inline)) inline void keep_in_register(Ymm16& w) noexcept {
 // of the next block (one prefetch per chunk).
 template <class Vec, int kGroup>
 __attribute__((always_inline)) inline void segment_products(const PackedMatrix& w, int block, int k0, int k1,
-                                                            const float* const* xs, const float* ahead,
+                                                            const float* const* xs, std::uintptr_t ahead,
                                                             Vec (&acc)[kGroup][kBlockRows]) noexcept {
   const float* p = w.data() + (static_cast<std::size_t>(block) * w.chunks() + k0) * kBlockRows * kLanes;
   for (int k = k0; k < k1; ++k) {
     Vec xk[kGroup];
     for (int g = 0; g < kGroup; ++g) xk[g] = Vec::load(xs[g] + k * kLanes);  // in L1
     prefetch_chunk(p);
-#if defined(__GNUC__)
-    __builtin_prefetch(ahead, 0, 2);  // a prefetch never faults: past the last block is harmless
-#endif
-    ahead += kLanes;
+    prefetch_address(ahead);
+    ahead += kLanes * sizeof(float);
     for (int r = 0; r < kBlockRows; ++r) {
       Vec wr = Vec::load(p + r * kLanes);
       keep_in_register(wr);
@@ -480,7 +492,7 @@ __attribute__((always_inline)) inline void segment_products(const PackedMatrix& 
 // `held` (slot = v's place in its window), ends in `held` or, after the last segment, in ys.
 struct SegmentPass {
   int block, k0, k1, chunks, row0, rows, slot;
-  const float* ahead;
+  std::uintptr_t ahead;  // the next block's line for this pass's first chunk (address_at)
 };
 
 template <class Vec, int kSize>
@@ -508,20 +520,21 @@ __attribute__((always_inline)) inline void batch_block(const PackedMatrix& w, in
                                                        float* const* ys) noexcept {
   const int chunks = w.chunks();
   const int step = segment_chunks(chunks);
-  const float* next_block = w.data() + static_cast<std::size_t>(block + 1) * chunks * kBlockRows * kLanes;
+  const std::size_t block_floats = static_cast<std::size_t>(chunks) * kBlockRows * kLanes;
+  const std::uintptr_t next_block = address_at(w.data(), (block + 1) * block_floats * sizeof(float));
   Vec held[kHeldVectors][kBlockRows];
   for (int k0 = 0; k0 < chunks; k0 += step) {
     SegmentPass s{block, k0, std::min(chunks, k0 + step), chunks, block * kBlockRows,
-                  std::min(kBlockRows, w.rows() - block * kBlockRows), 0, nullptr};
+                  std::min(kBlockRows, w.rows() - block * kBlockRows), 0, 0};
     int v = v0;
     for (; v + kGroup <= v1; v += kGroup) {
       s.slot = v - v0;
-      s.ahead = next_block + (static_cast<std::size_t>(s.slot / kGroup) * chunks + k0) * kLanes;
+      s.ahead = next_block + (static_cast<std::size_t>(s.slot / kGroup) * chunks + k0) * kLanes * sizeof(float);
       segment_pass<Vec, kGroup>(w, s, xs + v, bias, ys + v, held);
     }
     for (; v < v1; ++v) {
       s.slot = v - v0;
-      s.ahead = next_block + (static_cast<std::size_t>(s.slot / kGroup) * chunks + k0) * kLanes;
+      s.ahead = next_block + (static_cast<std::size_t>(s.slot / kGroup) * chunks + k0) * kLanes * sizeof(float);
       segment_pass<Vec, 1>(w, s, xs + v, bias, ys + v, held);
     }
   }
@@ -579,12 +592,13 @@ ROBUSTCAP_DEFINE_X86_KERNELS(PackedMatrix)
       const int row0 = block * kBlockRows;                                                                        \
       const int n = std::min(kBlockRows, w.rows() - row0);                                                        \
       int v = 0;                                                                                                  \
-      const std::uint32_t* next_block = w.data() + static_cast<std::size_t>(block + 1) * w.chunk_pairs() *       \
-                                                   kBlockRows * kLanes;                                           \
+      const std::size_t line_bytes = kLanes * sizeof(std::uint32_t);                                             \
+      const std::uintptr_t next_block =                                                                           \
+          address_at(w.data(), static_cast<std::size_t>(block + 1) * w.chunk_pairs() * kBlockRows * line_bytes); \
       for (; v + (kGroup) <= count; v += (kGroup)) {                                                              \
         Vec acc[kGroup][kBlockRows];                                                                              \
         bf16_products_##SUFFIX<kGroup>(w, block, xs + v, acc,                                                     \
-                                       next_block + static_cast<std::size_t>(v / (kGroup)) * w.chunk_pairs() * kLanes); \
+                                       next_block + static_cast<std::size_t>(v / (kGroup)) * w.chunk_pairs() * line_bytes); \
         for (int g = 0; g < (kGroup); ++g) store_block(acc[g], bias, row0, n, ys[v + g]);                         \
       }                                                                                                           \
       for (; v < count; ++v) {                                                                                    \
