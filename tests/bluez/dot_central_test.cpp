@@ -84,6 +84,26 @@ live::DotOptions fast_retries() {
   return o;
 }
 
+// A DotCentral for the mock's sensors on the private bus, started into its own hub (members in
+// that order, so the central stops before the hub goes).
+struct StartedCentral {
+  live::SensorHub hub;
+  std::mutex hub_mutex;
+  DotCentral central;
+  StartedCentral(const PrivateBus& bus, const std::vector<MockDot>& dots)
+      : central(addresses_of(dots), fast_retries(), {bus.address(), ""}) {
+    central.start(hub, hub_mutex);
+  }
+};
+
+// Every one of the mock's first `count` sensors is measuring.
+bool all_measuring(const MockBluez& mock, int count) {
+  for (int k = 0; k < count; ++k) {
+    if (!mock.measuring(k)) return false;
+  }
+  return true;
+}
+
 TEST(DotScan, FindsDotsByNameOrCompanyIdWithTheirSignal) {
   PrivateBus bus;
   REQUIRE_PRIVATE_BUS(bus);
@@ -155,11 +175,9 @@ TEST(DotCentral, ConnectsEverySensorWithRetriesAndStreams60Hz) {
   dots[1].fail_connects = 2;  // BlueZ's le-connection-abort-by-local, twice
   dots[2].fail_rate_writes = 1;  // and a set-up write that fails once, inside its own reply
   MockBluez mock(bus.address(), dots);
-  live::SensorHub hub;
-  std::mutex hub_mutex;
-  DotCentral central(addresses_of(dots), fast_retries(), {bus.address(), ""});
-  central.start(hub, hub_mutex);
-  ASSERT_TRUE(wait_for([&] { return mock.measuring(0) && mock.measuring(1) && mock.measuring(2); }, 10.0));
+  StartedCentral started(bus, dots);
+  auto& [hub, hub_mutex, central] = started;
+  ASSERT_TRUE(wait_for([&] { return all_measuring(mock, 3); }, 10.0));
   const auto t0 = std::chrono::steady_clock::now();
   std::uint64_t sent0[3];
   for (int k = 0; k < 3; ++k) sent0[k] = mock.sent(k);
@@ -209,11 +227,9 @@ TEST(DotCentral, ADroppedSensorReconnectsAndItsGapIsCounted) {
   std::vector<MockDot> dots = {dot(0), dot(1)};
   dots[1].keeps_measuring = true;  // the reconnection finds its measurement running
   MockBluez mock(bus.address(), dots, true);
-  live::SensorHub hub;
-  std::mutex hub_mutex;
-  DotCentral central(addresses_of(dots), fast_retries(), {bus.address(), ""});
-  central.start(hub, hub_mutex);
-  ASSERT_TRUE(wait_for([&] { return mock.measuring(0) && mock.measuring(1); }, 10.0));
+  StartedCentral started(bus, dots);
+  auto& [hub, hub_mutex, central] = started;
+  ASSERT_TRUE(wait_for([&] { return all_measuring(mock, 2); }, 10.0));
   EXPECT_EQ(mock.stops(1), 0) << "nothing to stop at the first connection";
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
   const auto dropped_at = std::chrono::steady_clock::now();
@@ -251,11 +267,9 @@ TEST(DotCentral, HeadingResetIsWrittenToStreamingSensorsAndAcknowledged) {
   REQUIRE_PRIVATE_BUS(bus);
   std::vector<MockDot> dots = {dot(0), dot(1)};
   MockBluez mock(bus.address(), dots, true);
-  live::SensorHub hub;
-  std::mutex hub_mutex;
-  DotCentral central(addresses_of(dots), fast_retries(), {bus.address(), ""});
-  central.start(hub, hub_mutex);
-  ASSERT_TRUE(wait_for([&] { return mock.measuring(0) && mock.measuring(1); }, 10.0));
+  StartedCentral started(bus, dots);
+  auto& [hub, hub_mutex, central] = started;
+  ASSERT_TRUE(wait_for([&] { return all_measuring(mock, 2); }, 10.0));
   {
     std::lock_guard lock(hub_mutex);
     EXPECT_EQ(central.request_heading_reset(), 2);
@@ -280,11 +294,9 @@ TEST(DotCentral, ASensorSwitchedOffSaysSoAndTheOthersStreamOn) {
   REQUIRE_PRIVATE_BUS(bus);
   std::vector<MockDot> dots = {dot(0), dot(1)};
   MockBluez mock(bus.address(), dots, true);
-  live::SensorHub hub;
-  std::mutex hub_mutex;
-  DotCentral central(addresses_of(dots), fast_retries(), {bus.address(), ""});
-  central.start(hub, hub_mutex);
-  ASSERT_TRUE(wait_for([&] { return mock.measuring(0) && mock.measuring(1); }, 10.0));
+  StartedCentral started(bus, dots);
+  auto& [hub, hub_mutex, central] = started;
+  ASSERT_TRUE(wait_for([&] { return all_measuring(mock, 2); }, 10.0));
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
   mock.power_off(1);
   ASSERT_TRUE(wait_for([&] {
@@ -314,11 +326,9 @@ TEST(DotCentral, WhereAcquireNotifyIsRefusedNotificationsComeAsSignals) {
   std::vector<MockDot> dots = {dot(0), dot(1)};
   dots[1].acquire_notify = false;
   MockBluez mock(bus.address(), dots, true);
-  live::SensorHub hub;
-  std::mutex hub_mutex;
-  DotCentral central(addresses_of(dots), fast_retries(), {bus.address(), ""});
-  central.start(hub, hub_mutex);
-  ASSERT_TRUE(wait_for([&] { return mock.measuring(0) && mock.measuring(1); }, 10.0));
+  StartedCentral started(bus, dots);
+  auto& [hub, hub_mutex, central] = started;
+  ASSERT_TRUE(wait_for([&] { return all_measuring(mock, 2); }, 10.0));
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   std::uint64_t sent0[2];
   for (int k = 0; k < 2; ++k) sent0[k] = mock.sent(k);
@@ -355,11 +365,9 @@ TEST(DotCentral, ANotifySocketThatHangsUpIsAcquiredAgain) {
   std::vector<MockDot> dots = {dot(0), dot(1)};
   dots[0].keeps_measuring = true;
   MockBluez mock(bus.address(), dots, true);
-  live::SensorHub hub;
-  std::mutex hub_mutex;
-  DotCentral central(addresses_of(dots), fast_retries(), {bus.address(), ""});
-  central.start(hub, hub_mutex);
-  ASSERT_TRUE(wait_for([&] { return mock.measuring(0) && mock.measuring(1); }, 10.0));
+  StartedCentral started(bus, dots);
+  auto& [hub, hub_mutex, central] = started;
+  ASSERT_TRUE(wait_for([&] { return all_measuring(mock, 2); }, 10.0));
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   mock.hang_up_notify(0);
   ASSERT_TRUE(wait_for([&] {
