@@ -193,7 +193,7 @@ struct Avx512VnniDots {
   // register, for both (16 accumulators); the same integers as two dots() calls.
   __attribute__((target("avx512f,avx512bw,avx512vnni"))) static void dots2(
       const std::int8_t* p, int chunks, const std::int8_t* xq0, const std::int8_t* xq1, const std::int32_t* offsets,
-      bool prefetch, std::uintptr_t ahead, std::int32_t* out0, std::int32_t* out1) noexcept {
+      bool prefetch, const std::int8_t* ahead, std::int32_t* out0, std::int32_t* out1) noexcept {
     const __m512i flip = _mm512_set1_epi8(static_cast<char>(0x80));
     __m512i acc0[kBlockRows], acc1[kBlockRows];
     for (int r = 0; r < kBlockRows; ++r) acc0[r] = acc1[r] = _mm512_setzero_si512();
@@ -201,9 +201,7 @@ struct Avx512VnniDots {
       const __m512i x0 = _mm512_xor_si512(_mm512_loadu_si512(xq0 + k * kInt8Lanes), flip);
       const __m512i x1 = _mm512_xor_si512(_mm512_loadu_si512(xq1 + k * kInt8Lanes), flip);
       if (prefetch) prefetch_chunk(p);
-      // The next block's line (an integer address: past the last block it points outside the
-      // matrix, harmless for a prefetch, which never faults).
-      __builtin_prefetch(reinterpret_cast<const void*>(ahead + static_cast<std::uintptr_t>(k) * 64), 0, 2);
+      __builtin_prefetch(ahead + k * 64, 0, 2);  // never faults: past the last block is harmless
       for (int r = 0; r < kBlockRows; ++r) {
         __m512i wr = _mm512_load_si512(p + r * kInt8Lanes);
         asm("" : "+v"(wr));
@@ -243,8 +241,7 @@ __attribute__((always_inline)) inline void int8_body(const PackedInt8Matrix& w, 
           Kernel::dots2(block_data + static_cast<std::size_t>(group.q_column / kInt8Lanes) * kChunkBytes,
                         group.chunks(), xqs[v] + group.q_column, xqs[v + 1] + group.q_column,
                         w.offset_sums(g) + row0, v == 0,
-                        reinterpret_cast<std::uintptr_t>(block_data) + block_bytes +
-                            (static_cast<std::size_t>(v / 2) * w.chunks() + group.q_column / kInt8Lanes) * 64,
+                        block_data + block_bytes + (static_cast<std::size_t>(v / 2) * w.chunks() + group.q_column / kInt8Lanes) * 64,
                         dots_of(v, g) + row0, dots_of(v + 1, g) + row0);
         }
       }
